@@ -1,0 +1,52 @@
+//! clap definitions and dispatch. Exit status: 0 success, 1 failure, 2 usage (clap's own).
+
+mod export;
+mod machines;
+mod preview;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Single-line drawings: one continuous curve, fabricated.
+#[derive(Debug, Parser)]
+#[command(name = "sld", version, about, long_about = None)]
+struct Cli {
+    /// Print nothing but errors (no progress bars, no summaries).
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Render a drawing to a PNG preview.
+    Preview(preview::Args),
+    /// Export a drawing to another format.
+    Export(export::Args),
+    /// List the built-in machine profiles.
+    Machines(machines::Args),
+}
+
+/// Settings every subcommand may read.
+pub struct Context {
+    pub quiet: bool,
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let ctx = Context { quiet: cli.quiet };
+    let result = match cli.command {
+        Command::Preview(args) => preview::run(&ctx, args),
+        Command::Export(args) => export::run(&ctx, args),
+        Command::Machines(args) => machines::run(&ctx, args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("sld: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

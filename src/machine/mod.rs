@@ -1,0 +1,371 @@
+//! Machine profiles: what each kind of machine can do, read from `machines/*.toml`.
+//!
+//! One schema for all kinds (`kind = "laser" | "embroidery" | "wire"`); each kind requires its
+//! own table (`[grbl]` and `[laser]` with a `[bed]` for lasers, `[embroidery]`, `[wire]`).
+//! Every missing, unknown or out-of-range field is an error naming the file and the field.
+//! The profiles in `machines/` are compiled in, so `--machine NAME` works from anywhere;
+//! `--machine path/to/file.toml` reads any other.
+
+mod validate;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// Errors loading a profile.
+#[derive(Debug, thiserror::Error)]
+pub enum ProfileError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Syntax { path: PathBuf, message: String },
+    #[error("{path}: field `{field}`: {message}")]
+    Field {
+        path: PathBuf,
+        field: String,
+        message: String,
+    },
+    #[error("no machine profile named `{0}` (see `sld machines`, or give a path to a .toml file)")]
+    Unknown(String),
+}
+
+/// The kind of machine a profile describes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    Laser,
+    Embroidery,
+    Wire,
+}
+
+impl std::fmt::Display for Kind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Kind::Laser => "laser",
+            Kind::Embroidery => "embroidery",
+            Kind::Wire => "wire",
+        })
+    }
+}
+
+/// The corner of the bed where the machine's (0, 0) is, seen from above with the front at the
+/// bottom.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Corner {
+    FrontLeft,
+    FrontRight,
+    BackLeft,
+    BackRight,
+}
+
+/// A machine profile.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Profile {
+    pub name: String,
+    pub description: String,
+    pub kind: Kind,
+    /// Where the published figures come from (maker's page, manual), for the next engineer.
+    #[serde(default)]
+    pub source: Option<String>,
+    pub bed: Option<Bed>,
+    pub grbl: Option<GrblSettings>,
+    pub laser: Option<LaserSettings>,
+    pub embroidery: Option<EmbroiderySettings>,
+    pub wire: Option<WireSettings>,
+}
+
+/// A laser's work area.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bed {
+    pub width_mm: f64,
+    pub height_mm: f64,
+    pub origin: Corner,
+}
+
+/// Per-axis values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axes {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+/// The GRBL 1.1 settings that shape motion and the laser, named after their `$` numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrblSettings {
+    /// Serial speed of the controller.
+    pub baud: u32,
+    /// `$110`–`$112`, mm/min (also the G0 rate).
+    pub max_rate_mm_min: Axes,
+    /// `$120`–`$122`, mm/s².
+    pub acceleration_mm_s2: Axes,
+    /// `$11`, mm.
+    pub junction_deviation_mm: f64,
+    /// `$12`, mm.
+    pub arc_tolerance_mm: f64,
+    /// `$30`: the S value of full power.
+    pub spindle_max: f64,
+    /// `$31`.
+    pub spindle_min: f64,
+    /// `$32`.
+    pub laser_mode: bool,
+    /// The controller's serial receive buffer (128 on GRBL 1.1 for the Uno).
+    #[serde(default = "default_rx_buffer")]
+    pub rx_buffer_bytes: usize,
+}
+
+fn default_rx_buffer() -> usize {
+    128
+}
+
+/// Defaults for laser jobs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaserSettings {
+    /// Cutting feed, mm/min.
+    pub feed_mm_min: f64,
+    /// Laser power in percent of `$30`.
+    pub power_percent: f64,
+    /// Distance kept from the bed's edges when placing a job by default.
+    pub margin_mm: f64,
+    /// Where the head goes when the job ends, machine mm.
+    pub park_mm: [f64; 2],
+}
+
+/// An embroidery hoop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Hoop {
+    pub name: String,
+    pub width_mm: f64,
+    pub height_mm: f64,
+}
+
+/// An embroidery machine.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmbroiderySettings {
+    /// Hoops the machine takes; the first is the default.
+    pub hoops: Vec<Hoop>,
+    /// Maximum sewing speed.
+    pub stitches_per_minute: f64,
+    /// Longest stitch the machine sews (longer ones are split).
+    pub max_stitch_mm: f64,
+    /// Seconds per trim and per colour change.
+    pub trim_seconds: f64,
+    pub color_change_seconds: f64,
+    /// File formats the machine reads (`dst`, `pes`).
+    pub formats: Vec<String>,
+}
+
+/// A linear springback model for one bend direction: `commanded = a · target + b`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinearSpringback {
+    pub a: f64,
+    pub b_deg: f64,
+}
+
+/// Springback per bend sign, and the smallest bend the wire keeps at all.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Springback {
+    pub positive: LinearSpringback,
+    pub negative: LinearSpringback,
+    pub min_kept_deg: f64,
+}
+
+/// How a GRBL-driven bender's axes map onto the bender.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WireAxes {
+    /// Axis letter that feeds wire (units: mm of wire).
+    pub feed: String,
+    /// Axis letter that swings the bend pin (units: degrees, or mm when `bend_mm_per_deg` is set).
+    pub bend: String,
+    /// Axis letter that retracts the pin to pass to the other side.
+    pub retract: String,
+    /// Axis letter that rotates the wire about its own axis (3-D benders).
+    #[serde(default)]
+    pub rotate: Option<String>,
+    /// When the bend axis is calibrated in mm, mm of axis travel per degree of pin swing.
+    #[serde(default)]
+    pub bend_mm_per_deg: Option<f64>,
+    /// Retract travel, in that axis's units.
+    pub retract_travel: f64,
+}
+
+/// A CNC wire bender.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WireSettings {
+    pub wire_diameter_mm: f64,
+    /// Shortest straight feed between two bends (the pin geometry).
+    pub min_feed_mm: f64,
+    /// Largest bend the pin can make, degrees.
+    pub max_bend_deg: f64,
+    /// Smallest bend step the machine resolves, degrees.
+    pub bend_resolution_deg: f64,
+    pub springback: Springback,
+    pub feed_speed_mm_s: f64,
+    pub bend_speed_deg_s: f64,
+    /// Fixed time per bend (pin in/out, settle), seconds.
+    pub bend_overhead_s: f64,
+    /// Extra straight wire at each end for holding and cutting.
+    pub lead_in_mm: f64,
+    pub lead_out_mm: f64,
+    /// Whether the bender can rotate the wire (needed for `--hop`).
+    pub three_d: bool,
+    #[serde(default)]
+    pub axes: Option<WireAxes>,
+}
+
+/// The profiles shipped in `machines/`, compiled in.
+const BUILTIN: &[(&str, &str)] = &[
+    (
+        "generic-grbl-laser",
+        include_str!("../../machines/generic-grbl-laser.toml"),
+    ),
+    (
+        "ortur-lm2-pro",
+        include_str!("../../machines/ortur-lm2-pro.toml"),
+    ),
+    ("xtool-d1", include_str!("../../machines/xtool-d1.toml")),
+    (
+        "brother-se600",
+        include_str!("../../machines/brother-se600.toml"),
+    ),
+    (
+        "brother-pe800",
+        include_str!("../../machines/brother-pe800.toml"),
+    ),
+    (
+        "tajima-commercial",
+        include_str!("../../machines/tajima-commercial.toml"),
+    ),
+    ("diwire", include_str!("../../machines/diwire.toml")),
+    (
+        "diy-grbl-bender",
+        include_str!("../../machines/diy-grbl-bender.toml"),
+    ),
+];
+
+impl Profile {
+    /// Parses and validates a profile; `path` labels errors.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ProfileError> {
+        let de = toml::Deserializer::parse(text).map_err(|e| ProfileError::Syntax {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let profile: Profile = serde_path_to_error::deserialize(de).map_err(|e| {
+            let field = e.path().to_string();
+            let inner = e.into_inner();
+            ProfileError::Field {
+                path: path.to_path_buf(),
+                field,
+                message: inner.message().to_string(),
+            }
+        })?;
+        profile
+            .validate()
+            .map_err(|(field, message)| ProfileError::Field {
+                path: path.to_path_buf(),
+                field,
+                message,
+            })?;
+        Ok(profile)
+    }
+
+    /// Reads a profile file.
+    pub fn read(path: &Path) -> Result<Self, ProfileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ProfileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// A built-in profile by name, or a profile file by path (anything containing a path
+    /// separator or ending in `.toml`).
+    pub fn load(name_or_path: &str) -> Result<Self, ProfileError> {
+        if name_or_path.ends_with(".toml") || name_or_path.contains(std::path::MAIN_SEPARATOR) {
+            return Self::read(Path::new(name_or_path));
+        }
+        let (name, text) = BUILTIN
+            .iter()
+            .find(|(name, _)| *name == name_or_path)
+            .ok_or_else(|| ProfileError::Unknown(name_or_path.to_string()))?;
+        Self::from_toml(text, &Path::new("machines").join(format!("{name}.toml")))
+    }
+
+    /// Every built-in profile, validated.
+    pub fn builtin() -> Vec<Profile> {
+        BUILTIN
+            .iter()
+            .map(|(name, _)| Self::load(name).expect("built-in profiles are valid"))
+            .collect()
+    }
+
+    /// Names of the built-in profiles.
+    pub fn builtin_names() -> impl Iterator<Item = &'static str> {
+        BUILTIN.iter().map(|(name, _)| *name)
+    }
+
+    /// Requires the profile to be of `kind`, for commands that only make sense on one kind.
+    pub fn expect_kind(&self, kind: Kind) -> Result<(), ProfileError> {
+        if self.kind == kind {
+            Ok(())
+        } else {
+            Err(ProfileError::Field {
+                path: PathBuf::from(&self.name),
+                field: "kind".into(),
+                message: format!("this command needs a {kind} profile, not a {}", self.kind),
+            })
+        }
+    }
+
+    /// A one-line summary of the work area and speed, for `sld machines`.
+    pub fn summary(&self) -> String {
+        match self.kind {
+            Kind::Laser => {
+                let bed = self.bed.expect("validated");
+                let g = self.grbl.expect("validated");
+                format!(
+                    "bed {}×{} mm, {} mm/min max",
+                    bed.width_mm, bed.height_mm, g.max_rate_mm_min.x
+                )
+            }
+            Kind::Embroidery => {
+                let e = self.embroidery.as_ref().expect("validated");
+                let hoops: Vec<String> = e
+                    .hoops
+                    .iter()
+                    .map(|h| format!("{}×{}", h.width_mm, h.height_mm))
+                    .collect();
+                format!(
+                    "hoops {} mm, {} spm",
+                    hoops.join(", "),
+                    e.stitches_per_minute
+                )
+            }
+            Kind::Wire => {
+                let w = self.wire.as_ref().expect("validated");
+                format!(
+                    "{} mm wire, bends ±{}°, min feed {} mm{}",
+                    w.wire_diameter_mm,
+                    w.max_bend_deg,
+                    w.min_feed_mm,
+                    if self.grbl.is_some() { ", GRBL" } else { "" }
+                )
+            }
+        }
+    }
+}
