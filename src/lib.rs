@@ -5,4 +5,5 @@
 pub mod atomic;
 pub mod curve;
 pub mod drawing;
+pub mod generate;
 pub mod machine;

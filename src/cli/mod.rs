@@ -1,6 +1,7 @@
 //! clap definitions and dispatch. Exit status: 0 success, 1 failure, 2 usage (clap's own).
 
 mod export;
+mod generate;
 mod machines;
 mod preview;
 
@@ -21,6 +22,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Turn an image (or a letter) into one continuous curve.
+    Generate(generate::Args),
     /// Render a drawing to a PNG preview.
     Preview(preview::Args),
     /// Export a drawing to another format.
@@ -38,6 +41,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let ctx = Context { quiet: cli.quiet };
     let result = match cli.command {
+        Command::Generate(args) => generate::run(&ctx, args),
         Command::Preview(args) => preview::run(&ctx, args),
         Command::Export(args) => export::run(&ctx, args),
         Command::Machines(args) => machines::run(&ctx, args),

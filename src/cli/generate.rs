@@ -1,0 +1,179 @@
+//! `sld generate IMAGE -o out.sld.json [--svg out.svg] [--preview out.png]`
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context as _, bail};
+use glam::DVec2;
+use indicatif::{ProgressBar, ProgressStyle};
+use sld::drawing::preview::{self, PreviewOptions};
+use sld::drawing::svg::{self, SvgOptions};
+use sld::generate::{self, Ends, Event, GenerateParams, GuidanceKind, Source, Stage};
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum GuidanceArg {
+    /// Symmetric chamfer to the image's edges (default).
+    Edges,
+    /// Multi-scale tone match through the soft rasterizer (fills shapes; for comparison).
+    Tone,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The image to draw (PNG, JPEG, GIF, BMP; alpha is the subject's mask when present).
+    #[arg(required_unless_present = "text")]
+    image: Option<PathBuf>,
+    /// Draw this letter (or short text) instead of an image (the paper's calligraphy mode).
+    #[arg(long, conflicts_with = "image")]
+    text: Option<String>,
+    /// Font for --text (TrueType/OpenType); the bundled Liberation Serif by default.
+    #[arg(long, requires = "text")]
+    font: Option<PathBuf>,
+    /// Where to write the drawing (`.sld.json`).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Also write an SVG that overlays the source image.
+    #[arg(long)]
+    svg: Option<PathBuf>,
+    /// Also write a PNG preview coloured from start to end.
+    #[arg(long)]
+    preview: Option<PathBuf>,
+    /// Random seed: the same seed gives the same drawing.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Initial control points (385; 97 with --text).
+    #[arg(long)]
+    points: Option<usize>,
+    /// Optimization steps.
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Repulsion weight λ_rep (0.004): 0 gives cusps, more gives loops and detail.
+    #[arg(long)]
+    repulsion: Option<f64>,
+    /// Shortening weight λ_short (0.1).
+    #[arg(long)]
+    shortening: Option<f64>,
+    /// Final λ_sparse of the linear ramp (2000; 1000 with --text).
+    #[arg(long)]
+    sparsity: Option<f64>,
+    /// Guidance term.
+    #[arg(long, value_enum, default_value = "edges")]
+    guidance: GuidanceArg,
+    /// Per-point stroke width, set by the image's tone (exported as a filled outline).
+    #[arg(long)]
+    varying_width: bool,
+    /// Start and end exactly at X0,Y0 and X1,Y1 (source image pixels).
+    #[arg(long, value_delimiter = ',', num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"])]
+    fixed_ends: Option<Vec<f64>>,
+    /// Horizontal lead-in at the left and lead-out at the right, so motifs chain.
+    #[arg(long, conflicts_with = "fixed_ends")]
+    horizontal_ends: bool,
+}
+
+pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
+    let source = match (&args.image, &args.text) {
+        (_, Some(text)) => Source::Text {
+            text: text.clone(),
+            font: args.font.clone(),
+        },
+        (Some(path), None) => Source::Image(path.clone()),
+        (None, None) => bail!("give an IMAGE or --text"),
+    };
+    let mut params = if args.text.is_some() {
+        GenerateParams::calligraphy()
+    } else {
+        GenerateParams::default()
+    };
+    params.seed = args.seed;
+    if let Some(p) = args.points {
+        params.points = p;
+    }
+    let o = &mut params.optimize;
+    if let Some(s) = args.steps {
+        o.steps = s;
+    }
+    if let Some(v) = args.repulsion {
+        o.repulsion = v;
+    }
+    if let Some(v) = args.shortening {
+        o.shortening = v;
+    }
+    if let Some(v) = args.sparsity {
+        o.sparsity = v;
+    }
+    params.varying_width = args.varying_width;
+    params.guidance = match args.guidance {
+        GuidanceArg::Edges => GuidanceKind::Edges,
+        GuidanceArg::Tone => GuidanceKind::Tone,
+    };
+    params.ends = match (&args.fixed_ends, args.horizontal_ends) {
+        (Some(v), _) => Ends::Fixed {
+            start: DVec2::new(v[0], v[1]),
+            end: DVec2::new(v[2], v[3]),
+        },
+        (None, true) => Ends::Horizontal,
+        (None, false) => Ends::Free,
+    };
+
+    let show = !ctx.quiet && std::io::stderr().is_terminal();
+    let bar = if show {
+        ProgressBar::new(params.optimize.steps as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg:60} [{bar:30}] {pos}/{len} {elapsed}<{eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let started = Instant::now();
+    let result = generate::generate(&source, &params, |event| match event {
+        Event::Stage(Stage::Target) => bar.set_message("finding the subject"),
+        Event::Stage(Stage::Initialize) => bar.set_message("stippling and tour"),
+        Event::Step(report, _) => {
+            if report.step % 10 == 0 || report.step + 1 == report.steps {
+                let terms: Vec<String> = report
+                    .terms
+                    .iter()
+                    .map(|(n, v)| format!("{}={:.1}", &n[..3], v))
+                    .collect();
+                bar.set_message(format!("{} pts {}", report.points, terms.join(" ")));
+            }
+            bar.set_position(report.step as u64 + 1);
+        }
+    })?;
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    let drawing = &result.drawing;
+    drawing.write(&args.output)?;
+    if let Some(path) = &args.svg {
+        svg::write_svg(drawing, path, &SvgOptions::default())?;
+    }
+    if let Some(path) = &args.preview {
+        let options = PreviewOptions {
+            size_px: 1024,
+            gradient: true,
+            ..PreviewOptions::default()
+        };
+        preview::write_png(drawing, path, &options)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if !ctx.quiet {
+        let q = generate::quality::measure(&drawing.curve, &result.target);
+        eprintln!(
+            "{}: {} steps, {} of {} control points kept, length {:.0} px ({:.1} diagonals), \
+             edge distance {:.1}/{:.1} px, {:.1} s",
+            args.output.display(),
+            params.optimize.steps,
+            drawing.curve.len(),
+            result.initial.len(),
+            q.length_px,
+            q.length_diagonals,
+            q.curve_to_edges_px,
+            q.edges_to_curve_px,
+            elapsed
+        );
+    }
+    Ok(())
+}

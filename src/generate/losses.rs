@@ -1,0 +1,141 @@
+//! The loss terms on curve samples, each returning its value and adding `weight · ∂L/∂c_i` to a
+//! gradient buffer. Samples are in canvas pixels; segment `i` joins samples `i` and `i + 1`.
+
+use glam::DVec2;
+
+use super::field::Field;
+use super::grid::PointGrid;
+
+/// Curve length `Σ ‖c_{i+1} − c_i‖` (the paper's shortening term).
+pub fn length(samples: &[DVec2], weight: f64, grad: &mut [DVec2]) -> f64 {
+    let mut total = 0.0;
+    for i in 0..samples.len().saturating_sub(1) {
+        let e = samples[i + 1] - samples[i];
+        let l = e.length();
+        total += l;
+        if l > 1e-12 {
+            let t = e / l;
+            grad[i + 1] += weight * t;
+            grad[i] -= weight * t;
+        }
+    }
+    total
+}
+
+/// Attraction to edges: the line integral `Σ ℓ_i · DT(m_i)` of the edge map's distance
+/// transform at segment midpoints `m_i` with lengths `ℓ_i`.
+pub fn attraction(samples: &[DVec2], dt: &Field, weight: f64, grad: &mut [DVec2]) -> f64 {
+    let mut total = 0.0;
+    for i in 0..samples.len().saturating_sub(1) {
+        let e = samples[i + 1] - samples[i];
+        let l = e.length();
+        let m = 0.5 * (samples[i] + samples[i + 1]);
+        let (d, g) = dt.sample_grad(m);
+        total += l * d;
+        let t = if l > 1e-12 { e / l } else { DVec2::ZERO };
+        grad[i + 1] += weight * (d * t + 0.5 * l * g);
+        grad[i] += weight * (-d * t + 0.5 * l * g);
+    }
+    total
+}
+
+/// Coverage of edges: each target point `q_j` (weight `ω_j`) pulls its nearest sample,
+/// `Σ ω_j (√(d_j² + 1) − 1)`, so the curve reaches every edge instead of collapsing onto one.
+pub fn coverage(
+    samples: &[DVec2],
+    targets: &[(DVec2, f64)],
+    weight: f64,
+    grad: &mut [DVec2],
+) -> f64 {
+    let grid = PointGrid::new(samples, 8.0);
+    let mut total = 0.0;
+    for &(q, w) in targets {
+        if let Some((k, d2)) = grid.nearest(samples, q) {
+            let s = (d2 + 1.0).sqrt();
+            total += w * (s - 1.0);
+            grad[k] += weight * w * (samples[k] - q) / s;
+        }
+    }
+    total
+}
+
+/// The repulsion kernel's shape parameter ε of the reference code.
+pub const REPULSION_EPS: f64 = 0.1;
+
+/// `f(r) = 1/(r² + ε²) + w r² − w(2 + ε²)` with `w = (1 + ε²)⁻²`, so `f(1) = f′(1) = 0`.
+fn kernel(r: f64) -> (f64, f64) {
+    let e2 = REPULSION_EPS * REPULSION_EPS;
+    let w = 1.0 / ((1.0 + e2) * (1.0 + e2));
+    let q = r * r + e2;
+    (
+        1.0 / q + w * r * r - w * (2.0 + e2),
+        -2.0 * r / (q * q) + 2.0 * w * r,
+    )
+}
+
+/// Repulsion across the curve (Tojo et al.'s wiregrad, as in the reference code): for each
+/// segment `a` and each segment `b` sharing no sample with it that crosses `a`'s normal line at
+/// distance `h < d₀` from `a`'s midpoint, `E += ℓ_a f(|h|/d₀)`. Parts of the curve running
+/// side by side push apart; crossings cost nothing once past.
+///
+/// The energy is the reference's; its gradient here is exact. With `u₀, u₁` the ends of `b`
+/// relative to `m_a`, `e` the vector of `a` and `d_b` that of `b`:
+/// `h = −ℓ_a · (u₀ × u₁) / (d_b · e)`, which differentiates in closed form (the reference code
+/// drops the terms through `a`'s direction and length).
+pub fn repulsion(samples: &[DVec2], d0: f64, weight: f64, grad: &mut [DVec2]) -> f64 {
+    let segments = samples.len().saturating_sub(1);
+    if segments < 3 {
+        return 0.0;
+    }
+    let mids: Vec<DVec2> = (0..segments)
+        .map(|i| 0.5 * (samples[i] + samples[i + 1]))
+        .collect();
+    let longest = (0..segments)
+        .map(|i| samples[i].distance(samples[i + 1]))
+        .fold(0.0, f64::max);
+    let grid = PointGrid::new(&mids, d0.max(1.0));
+    let mut total = 0.0;
+    for a in 0..segments {
+        let (xa, xa1) = (samples[a], samples[a + 1]);
+        let e = xa1 - xa;
+        let l = e.length();
+        if l < 1e-12 {
+            continue;
+        }
+        let t = e / l;
+        let m = mids[a];
+        grid.for_each_near(m, d0 + longest, |b| {
+            if b + 1 >= a && b <= a + 1 {
+                return; // shares a sample with a (or is a)
+            }
+            let (xb, xb1) = (samples[b], samples[b + 1]);
+            let (u0, u1) = (xb - m, xb1 - m);
+            let (s0, s1) = (u0.dot(t), u1.dot(t));
+            if s0 * s1 >= 0.0 {
+                return;
+            }
+            let db = xb1 - xb;
+            let p = db.dot(e);
+            let c = u0.perp_dot(u1);
+            let h = -c * l / p;
+            let r = h.abs() / d0;
+            if r >= 1.0 {
+                return;
+            }
+            let (f, df) = kernel(r);
+            total += l * f;
+            // dE = f dℓ + ℓ f′(r) sign(h)/d₀ dh, dh = −(ℓ dC + C dℓ)/P + C ℓ dP / P².
+            let k = weight * l * df * h.signum() / d0;
+            let dh_dc = -l / p;
+            let dh_dl = -c / p;
+            let dh_dp = c * l / (p * p);
+            let dl = weight * f + k * dh_dl; // coefficient of dℓ
+            // ℓ depends on x_a, x_{a+1}; C on all four (on x_a, x_{a+1} through m); P on all four.
+            grad[a + 1] += dl * t + k * (dh_dc * 0.5 * db.perp() + dh_dp * db);
+            grad[a] += -dl * t + k * (dh_dc * 0.5 * db.perp() - dh_dp * db);
+            grad[b] += k * (dh_dc * -u1.perp() - dh_dp * e);
+            grad[b + 1] += k * (dh_dc * u0.perp() + dh_dp * e);
+        });
+    }
+    total
+}

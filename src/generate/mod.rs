@@ -1,0 +1,343 @@
+//! The generator: image or letter → one optimized URBS curve (method, sections 1–5 and 8–10).
+//!
+//! [`target`] finds the subject and its edges, [`stipple`] spreads points over it, [`tour`]
+//! joins them into the initial curve, and [`optimize`] runs Adam on the curve under a
+//! [`guidance::Guidance`] term plus the paper's regularizers ([`losses`]). [`quality`] measures
+//! the result against its initialization.
+
+pub mod field;
+pub mod grid;
+pub mod guidance;
+pub mod losses;
+pub mod optimize;
+pub mod quality;
+pub mod raster;
+pub mod rng;
+pub mod stipple;
+pub mod target;
+pub mod tour;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use glam::DVec2;
+use serde_json::json;
+use sha2::{Digest, Sha256};
+
+use crate::curve::{CurveError, Urbs};
+use crate::drawing::{Drawing, Provenance};
+use guidance::{Combined, EdgeChamfer, Guidance, RasterGuidance, ToneMatch};
+use optimize::{OptimizeParams, StepReport};
+use raster::SoftRaster;
+use rng::Rng;
+use target::{SubjectMethod, Target, TargetError};
+
+/// The font used for `--text` when none is given (Liberation Serif, SIL OFL 1.1).
+pub const DEFAULT_FONT: &[u8] = include_bytes!("../../fixtures/fonts/LiberationSerif-Regular.ttf");
+
+/// Errors of the generator.
+#[derive(Debug, thiserror::Error)]
+pub enum GenerateError {
+    #[error(transparent)]
+    Target(#[from] TargetError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Curve(#[from] CurveError),
+    #[error("{0}")]
+    Parameter(String),
+}
+
+/// What to draw.
+#[derive(Debug, Clone)]
+pub enum Source {
+    Image(PathBuf),
+    /// A letter (or short text) in a font file, or the bundled font.
+    Text {
+        text: String,
+        font: Option<PathBuf>,
+    },
+}
+
+/// How the curve's ends are chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Ends {
+    /// Wherever the tour's longest edge is cut.
+    Free,
+    /// Start and end exactly at these points (source image pixels), tripled and frozen.
+    Fixed { start: DVec2, end: DVec2 },
+    /// The paper's horizontal lead-in and lead-out at the subject's left and right, so motifs
+    /// chain side by side.
+    Horizontal,
+}
+
+/// Which guidance pulls the curve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GuidanceKind {
+    /// Symmetric chamfer to the edge map (the default).
+    Edges,
+    /// Multi-scale tone match through the soft rasterizer (fills silhouettes; for comparison).
+    Tone,
+}
+
+/// Every generator setting.
+#[derive(Debug, Clone)]
+pub struct GenerateParams {
+    pub points: usize,
+    pub seed: u64,
+    pub ends: Ends,
+    pub varying_width: bool,
+    pub guidance: GuidanceKind,
+    pub attraction: f64,
+    pub coverage: f64,
+    /// Coverage weight of interior edges (contour edges weigh 3); `None` picks 0.2 for images
+    /// with an alpha channel (clip art with flat colour patches) and 1 otherwise.
+    pub interior_weight: Option<f64>,
+    pub optimize: OptimizeParams,
+}
+
+impl Default for GenerateParams {
+    fn default() -> Self {
+        GenerateParams {
+            points: 385,
+            seed: 1,
+            ends: Ends::Free,
+            varying_width: false,
+            guidance: GuidanceKind::Edges,
+            attraction: 0.1,
+            coverage: 0.05,
+            interior_weight: None,
+            optimize: OptimizeParams::default(),
+        }
+    }
+}
+
+impl GenerateParams {
+    /// The paper's calligraphy settings for letters: 97 points, λ_sparse 1000.
+    pub fn calligraphy() -> Self {
+        let mut p = GenerateParams {
+            points: 97,
+            ..GenerateParams::default()
+        };
+        p.optimize.sparsity = 1000.0;
+        p
+    }
+}
+
+/// The result: the drawing, the TSP initialization it started from, and the target.
+pub struct Generated {
+    pub drawing: Drawing,
+    pub initial: Urbs,
+    pub target: Target,
+}
+
+/// Stages before the optimization, for progress display.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Decoding the image and finding the subject and its edges.
+    Target,
+    /// Stippling and the tour.
+    Initialize,
+}
+
+/// What the generator reports while it runs.
+pub enum Event<'a> {
+    Stage(Stage),
+    Step(&'a StepReport, &'a Urbs),
+}
+
+/// Finds the target of `source`, with its name and content hash for provenance.
+pub fn load_target(source: &Source) -> Result<(Target, String, String), GenerateError> {
+    match source {
+        Source::Image(path) => {
+            let bytes = std::fs::read(path).map_err(|e| GenerateError::Io {
+                path: path.clone(),
+                source: e,
+            })?;
+            let target = Target::from_file(path)?;
+            let name = path.file_name().map_or_else(
+                || path.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            Ok((target, name, hex(&Sha256::digest(&bytes))))
+        }
+        Source::Text { text, font } => {
+            let (bytes, font_name) = match font {
+                Some(path) => (
+                    std::fs::read(path).map_err(|e| GenerateError::Io {
+                        path: path.clone(),
+                        source: e,
+                    })?,
+                    path.display().to_string(),
+                ),
+                None => (DEFAULT_FONT.to_vec(), "Liberation Serif".to_string()),
+            };
+            let image = target::render_text(text, &bytes)?;
+            let label = format!("text {text:?} in {font_name}");
+            let target = Target::from_image(&image, Path::new(&label))?;
+            Ok((target, label, hex(&Sha256::digest(&bytes))))
+        }
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The initial curve: stipple points joined by a tour, honouring the end conditions.
+pub fn initial_curve(
+    target: &Target,
+    points: usize,
+    ends: Ends,
+    rng: &mut Rng,
+) -> Result<Urbs, GenerateError> {
+    if points < 4 {
+        return Err(GenerateError::Parameter(format!(
+            "--points must be at least 4, got {points}"
+        )));
+    }
+    let n = target.canvas.width as usize;
+    let mut pts = stipple::stipple(&target.mask, n, n, points, stipple::LLOYD_ITERATIONS, rng);
+    let to_canvas = |p: DVec2| (p - DVec2::from(target.frame.offset)) / target.frame.scale;
+    let curve = match ends {
+        Ends::Free => {
+            let order = tour::open_path(&pts);
+            Urbs::new(order.iter().map(|&i| pts[i]).collect())?
+        }
+        Ends::Fixed { start, end } => {
+            pts.push(to_canvas(start));
+            pts.push(to_canvas(end));
+            let order = tour::path_between(&pts, pts.len() - 2, pts.len() - 1);
+            Urbs::clamped(order.iter().map(|&i| pts[i]).collect())?
+        }
+        Ends::Horizontal => {
+            let (lo, hi) = crate::curve::bounds_of(&pts);
+            let mid = 0.5 * (lo.y + hi.y);
+            let lead = 12.0;
+            let start = DVec2::new(lo.x - 2.0 * lead, mid);
+            let end = DVec2::new(hi.x + 2.0 * lead, mid);
+            // The tour runs from the inner ends of the lead-in to the lead-out.
+            pts.push(start + DVec2::new(lead, 0.0));
+            pts.push(end - DVec2::new(lead, 0.0));
+            let order = tour::path_between(&pts, pts.len() - 2, pts.len() - 1);
+            let interior = order[1..order.len() - 1].iter().map(|&i| pts[i]).collect();
+            Urbs::horizontal_ends(start, interior, end, lead)?
+        }
+    };
+    Ok(curve)
+}
+
+/// Builds the guidance for a target.
+pub fn build_guidance(
+    target: &Target,
+    params: &GenerateParams,
+    rng: &mut Rng,
+) -> Box<dyn Guidance> {
+    let interior = params.interior_weight.unwrap_or(match target.method {
+        SubjectMethod::Alpha => 0.2,
+        _ => 1.0,
+    });
+    // A photo's mask outline is the least reliable edge it has (cut by the frame, by light
+    // fur against a light wall): there it weighs no more than the interior edges.
+    let contour = match target.method {
+        SubjectMethod::ColourModel => 1.0,
+        _ => 3.0,
+    };
+    let raster = SoftRaster {
+        size: 256,
+        canvas: target.canvas.width as f64,
+        sigma: 1.0,
+    };
+    let tone = |move_samples: bool, weight: f64| RasterGuidance {
+        raster,
+        loss: ToneMatch::new(target, &raster, 0.25),
+        weight,
+        radius: 1.0,
+        move_samples,
+    };
+    let chamfer = EdgeChamfer::new(
+        target,
+        params.attraction,
+        params.coverage,
+        (contour, interior),
+        rng,
+    );
+    match (params.guidance, params.varying_width) {
+        (GuidanceKind::Edges, false) => Box::new(chamfer),
+        // Width follows tone: the chamfer places the line, the tone term only sets its width.
+        (GuidanceKind::Edges, true) => Box::new(Combined(vec![
+            Box::new(chamfer),
+            Box::new(tone(false, 2000.0)),
+        ])),
+        (GuidanceKind::Tone, _) => Box::new(tone(true, 2000.0)),
+    }
+}
+
+/// Runs the whole pipeline.
+pub fn generate(
+    source: &Source,
+    params: &GenerateParams,
+    mut events: impl FnMut(Event),
+) -> Result<Generated, GenerateError> {
+    events(Event::Stage(Stage::Target));
+    let (target, name, sha) = load_target(source)?;
+    let mut rng = Rng::new(params.seed);
+    events(Event::Stage(Stage::Initialize));
+    let mut curve = initial_curve(&target, params.points, params.ends, &mut rng)?;
+    if params.varying_width {
+        curve = curve.with_uniform_widths(1.0)?;
+    }
+    let initial = curve.clone();
+    let mut guidance = build_guidance(&target, params, &mut rng);
+    optimize::optimize(&mut curve, guidance.as_mut(), &params.optimize, |r, c| {
+        events(Event::Step(r, c))
+    });
+    let mut drawing = Drawing::new(curve, target.canvas);
+    drawing.source = target.frame;
+    drawing.provenance = Provenance {
+        source: Some(name),
+        source_sha256: Some(sha),
+        parameters: parameter_record(params, &target),
+        seed: Some(params.seed),
+        sld_version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    Ok(Generated {
+        drawing,
+        initial,
+        target,
+    })
+}
+
+fn parameter_record(p: &GenerateParams, target: &Target) -> BTreeMap<String, serde_json::Value> {
+    let o = &p.optimize;
+    let ends = match p.ends {
+        Ends::Free => json!("free"),
+        Ends::Fixed { start, end } => json!({"start": [start.x, start.y], "end": [end.x, end.y]}),
+        Ends::Horizontal => json!("horizontal"),
+    };
+    let guidance = match p.guidance {
+        GuidanceKind::Edges => "edges",
+        GuidanceKind::Tone => "tone",
+    };
+    [
+        ("points", json!(p.points)),
+        ("ends", ends),
+        ("varying_width", json!(p.varying_width)),
+        ("guidance", json!(guidance)),
+        ("attraction", json!(p.attraction)),
+        ("coverage", json!(p.coverage)),
+        ("interior_weight", json!(p.interior_weight)),
+        ("subject", json!(target.method.name())),
+        ("steps", json!(o.steps)),
+        ("samples", json!(o.samples)),
+        ("repulsion", json!(o.repulsion)),
+        ("shortening", json!(o.shortening)),
+        ("sparsity", json!(o.sparsity)),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
+}

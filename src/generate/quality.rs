@@ -1,0 +1,114 @@
+//! Quality figures computable offline (method, section 7): how close the curve runs to the
+//! image's edges and how much of them it reaches, its length, what survives pruning, how much
+//! it overdraws itself, and how smooth it is.
+
+use glam::DVec2;
+use serde::Serialize;
+
+use super::grid::PointGrid;
+use super::target::Target;
+use crate::curve::{Urbs, polyline_length};
+
+/// Figures for one curve against one target (canvas px).
+#[derive(Debug, Clone, Serialize)]
+pub struct Quality {
+    /// Mean distance from the curve to the nearest edge pixel (precision).
+    pub curve_to_edges_px: f64,
+    /// Mean distance from edge pixels to the curve (recall).
+    pub edges_to_curve_px: f64,
+    pub length_px: f64,
+    /// Length in canvas diagonals.
+    pub length_diagonals: f64,
+    pub control_points: usize,
+    /// Fraction of the length running parallel within 2 px of another part of the curve.
+    pub overdraw: f64,
+    /// Total absolute turning (radians) per 100 px, on a 4 px resampling.
+    pub turning_per_100px: f64,
+    /// Inflections per 100 px, on the same resampling.
+    pub inflections_per_100px: f64,
+}
+
+/// Arc-length resampling of a dense polyline at `step` px.
+fn resample(points: &[DVec2], step: f64) -> Vec<DVec2> {
+    let mut out = vec![points[0]];
+    let mut carry = 0.0;
+    for w in points.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let l = a.distance(b);
+        let mut s = step - carry;
+        while s <= l {
+            out.push(a + (b - a) * (s / l));
+            s += step;
+        }
+        carry = l - (s - step);
+    }
+    out
+}
+
+/// Measures `curve` against `target`.
+pub fn measure(curve: &Urbs, target: &Target) -> Quality {
+    let dense = curve.sample(32 * curve.spans() + 1);
+    let length = polyline_length(&dense);
+    let fine = resample(&dense, 1.0);
+    let precision = fine
+        .iter()
+        .map(|&p| target.edge_distance.sample(p))
+        .sum::<f64>()
+        / fine.len() as f64;
+    let grid = PointGrid::new(&fine, 4.0);
+    let edges = target.edge_pixels();
+    let recall = edges
+        .iter()
+        .map(|(q, _)| grid.nearest(&fine, *q).map_or(0.0, |(_, d2)| d2.sqrt()))
+        .sum::<f64>()
+        / edges.len().max(1) as f64;
+    // Overdraw: a 1 px sample with another sample more than 8 px away along the curve within
+    // 2 px of it, running parallel (|cos| > 0.9).
+    let tangent = |i: usize| {
+        let (a, b) = (fine[i.saturating_sub(1)], fine[(i + 1).min(fine.len() - 1)]);
+        (b - a).normalize_or_zero()
+    };
+    let overdrawn = (0..fine.len())
+        .filter(|&i| {
+            let ti = tangent(i);
+            let mut hit = false;
+            grid.for_each_near(fine[i], 2.0, |j| {
+                if !hit
+                    && i.abs_diff(j) > 8
+                    && fine[i].distance(fine[j]) <= 2.0
+                    && ti.dot(tangent(j)).abs() > 0.9
+                {
+                    hit = true;
+                }
+            });
+            hit
+        })
+        .count();
+    let coarse = resample(&dense, 4.0);
+    let mut turning = 0.0;
+    let mut inflections = 0;
+    let mut last_sign = 0.0;
+    for w in coarse.windows(3) {
+        let (u, v) = (w[1] - w[0], w[2] - w[1]);
+        let angle = u.perp_dot(v).atan2(u.dot(v));
+        turning += angle.abs();
+        if angle.abs() > 0.02 {
+            let s = angle.signum();
+            if last_sign != 0.0 && s != last_sign {
+                inflections += 1;
+            }
+            last_sign = s;
+        }
+    }
+    let per100 = 100.0 / length.max(1e-9);
+    Quality {
+        curve_to_edges_px: precision,
+        edges_to_curve_px: recall,
+        length_px: length,
+        length_diagonals: length / (target.canvas.width as f64 * std::f64::consts::SQRT_2),
+        control_points: curve.len(),
+        overdraw: overdrawn as f64 / fine.len() as f64,
+        turning_per_100px: turning * per100,
+        inflections_per_100px: inflections as f64 * per100,
+    }
+}

@@ -1,0 +1,500 @@
+//! The generator: targets decoded from real image files, stippling, tours, every loss's gradient
+//! against finite differences, the rasterizer's adjoint, pruning, end conditions, determinism.
+
+use std::path::Path;
+
+use glam::DVec2;
+use sld::curve::{CurveGradient, SampleBasis, Urbs};
+use sld::generate::field::Field;
+use sld::generate::guidance::{EdgeChamfer, Guidance};
+use sld::generate::optimize::{self, OptimizeParams};
+use sld::generate::raster::{SoftRaster, tone_loss};
+use sld::generate::rng::Rng;
+use sld::generate::target::{Edge, SubjectMethod, Target, TargetError};
+use sld::generate::{
+    self, Ends, GenerateError, GenerateParams, Source, initial_curve, losses, quality, stipple,
+    tour,
+};
+
+fn horse() -> Target {
+    Target::from_file(Path::new("fixtures/horse.png")).unwrap()
+}
+
+/// A wavy polyline of samples with varied spacing (no two samples coincide).
+fn wavy_samples(m: usize, seed: u64) -> Vec<DVec2> {
+    let mut rng = Rng::new(seed);
+    (0..m)
+        .map(|i| {
+            let t = i as f64 / (m - 1) as f64;
+            DVec2::new(
+                60.0 + 380.0 * t + 6.0 * rng.uniform(),
+                256.0 + 120.0 * (9.0 * t).sin() + 40.0 * (23.0 * t).cos() + 6.0 * rng.uniform(),
+            )
+        })
+        .collect()
+}
+
+/// Checks `grad` of `loss` at `x` against central differences, coordinate by coordinate.
+fn check_gradient(
+    name: &str,
+    x: &[DVec2],
+    loss: impl Fn(&[DVec2]) -> f64,
+    grad: &[DVec2],
+    h: f64,
+    tol: f64,
+) {
+    let mut worst: f64 = 0.0;
+    for i in 0..x.len() {
+        for axis in 0..2 {
+            let mut plus = x.to_vec();
+            let mut minus = x.to_vec();
+            plus[i][axis] += h;
+            minus[i][axis] -= h;
+            let fd = (loss(&plus) - loss(&minus)) / (2.0 * h);
+            let err = (fd - grad[i][axis]).abs() / (1.0 + fd.abs());
+            worst = worst.max(err);
+            assert!(
+                err < tol,
+                "{name}: sample {i} axis {axis}: fd {fd} vs analytic {}",
+                grad[i][axis]
+            );
+        }
+    }
+    assert!(worst.is_finite());
+}
+
+#[test]
+fn length_and_attraction_gradients_match_finite_differences() {
+    let target = horse();
+    let x = wavy_samples(60, 3);
+    let mut g = vec![DVec2::ZERO; x.len()];
+    losses::length(&x, 1.0, &mut g);
+    check_gradient(
+        "length",
+        &x,
+        |s| losses::length(s, 1.0, &mut vec![DVec2::ZERO; s.len()]),
+        &g,
+        1e-6,
+        1e-5,
+    );
+    let dt = &target.edge_distance;
+    let mut g = vec![DVec2::ZERO; x.len()];
+    losses::attraction(&x, dt, 1.0, &mut g);
+    check_gradient(
+        "attraction",
+        &x,
+        |s| losses::attraction(s, dt, 1.0, &mut vec![DVec2::ZERO; s.len()]),
+        &g,
+        1e-6,
+        1e-4,
+    );
+}
+
+#[test]
+fn coverage_gradient_matches_finite_differences() {
+    let x = wavy_samples(80, 5);
+    let mut rng = Rng::new(9);
+    let targets: Vec<(DVec2, f64)> = (0..300)
+        .map(|_| {
+            (
+                DVec2::new(40.0 + 420.0 * rng.uniform(), 100.0 + 300.0 * rng.uniform()),
+                0.5 + rng.uniform(),
+            )
+        })
+        .collect();
+    let mut g = vec![DVec2::ZERO; x.len()];
+    losses::coverage(&x, &targets, 1.0, &mut g);
+    check_gradient(
+        "coverage",
+        &x,
+        |s| losses::coverage(s, &targets, 1.0, &mut vec![DVec2::ZERO; s.len()]),
+        &g,
+        1e-6,
+        1e-4,
+    );
+}
+
+#[test]
+fn repulsion_gradient_matches_finite_differences() {
+    // Two strands running side by side 10 px apart (they repel) and crossing a third.
+    let mut x: Vec<DVec2> = (0..40)
+        .map(|i| DVec2::new(100.0 + 6.0 * i as f64, 200.0 + 3.0 * (i as f64 * 0.4).sin()))
+        .collect();
+    x.extend(
+        (0..40)
+            .rev()
+            .map(|i| DVec2::new(103.0 + 6.0 * i as f64, 212.0 + 4.0 * (i as f64 * 0.3).cos())),
+    );
+    x.extend((0..30).map(|i| DVec2::new(230.0 + 1.3 * i as f64, 160.0 + 5.1 * i as f64)));
+    let mut g = vec![DVec2::ZERO; x.len()];
+    let e = losses::repulsion(&x, 25.0, 1.0, &mut g);
+    assert!(e > 0.0, "side-by-side strands repel");
+    assert!(g.iter().any(|v| v.length() > 1e-3));
+    check_gradient(
+        "repulsion",
+        &x,
+        |s| losses::repulsion(s, 25.0, 1.0, &mut vec![DVec2::ZERO; s.len()]),
+        &g,
+        1e-6,
+        1e-4,
+    );
+    // Far apart, nothing happens.
+    let far: Vec<DVec2> = (0..20).map(|i| DVec2::new(i as f64 * 50.0, 0.0)).collect();
+    let mut g = vec![DVec2::ZERO; far.len()];
+    assert_eq!(losses::repulsion(&far, 25.0, 1.0, &mut g), 0.0);
+}
+
+#[test]
+fn soft_rasterizer_adjoint_matches_finite_differences() {
+    let raster = SoftRaster {
+        size: 64,
+        canvas: 512.0,
+        sigma: 1.0,
+    };
+    let x = wavy_samples(50, 11);
+    let widths: Vec<f64> = (0..x.len()).map(|i| 0.6 + 0.05 * (i % 7) as f64).collect();
+    let mut target = Field::new(64, 64);
+    for (i, v) in target.data.iter_mut().enumerate() {
+        *v = 0.3 * (((i % 64) as f64 * 0.2).sin() * 0.5 + 0.5);
+    }
+    let sigmas = [0.0, 2.0];
+    let loss = |s: &[DVec2], w: &[f64]| {
+        let r = raster.render(s, Some(w), 1.0);
+        tone_loss(&r.ink, &target, &sigmas).0
+    };
+    let rendered = raster.render(&x, Some(&widths), 1.0);
+    let (_, d_ink) = tone_loss(&rendered.ink, &target, &sigmas);
+    let mut g = vec![DVec2::ZERO; x.len()];
+    let mut gw = vec![0.0; x.len()];
+    raster.backward(
+        &rendered,
+        &x,
+        Some(&widths),
+        1.0,
+        &d_ink,
+        &mut g,
+        Some(&mut gw),
+    );
+    check_gradient("raster", &x, |s| loss(s, &widths), &g, 1e-5, 1e-3);
+    for i in 0..x.len() {
+        let h = 1e-6;
+        let mut plus = widths.clone();
+        let mut minus = widths.clone();
+        plus[i] += h;
+        minus[i] -= h;
+        let fd = (loss(&x, &plus) - loss(&x, &minus)) / (2.0 * h);
+        assert!(
+            (fd - gw[i]).abs() < 1e-3 * (1.0 + fd.abs()),
+            "width {i}: {fd} vs {}",
+            gw[i]
+        );
+    }
+    // Ink goes where the curve is.
+    let mid = x[25] * (64.0 / 512.0);
+    assert!(rendered.ink.sample(mid) > 0.05);
+}
+
+#[test]
+fn full_loss_gradient_matches_finite_differences_on_curve_parameters() {
+    let target = horse();
+    let mut rng = Rng::new(2);
+    let curve = initial_curve(&target, 40, Ends::Free, &mut rng).unwrap();
+    let params = OptimizeParams {
+        samples: 400,
+        steps: 100,
+        ..OptimizeParams::default()
+    };
+    let basis = SampleBasis::new(curve.len(), params.samples);
+    let mut guidance = EdgeChamfer::new(&target, 0.1, 0.05, (3.0, 1.0), &mut rng);
+    let step = 50;
+    let (_, grad) = optimize::loss_and_gradient(&curve, &basis, &mut guidance, &params, step);
+    let total = |c: &Urbs, g: &mut dyn Guidance| {
+        let (terms, _) = optimize::loss_and_gradient(c, &basis, g, &params, step);
+        terms.iter().map(|(_, v)| v).sum::<f64>()
+    };
+    for k in [0, 7, 19, 33, 39] {
+        let h = 1e-5;
+        let mut plus = curve.clone();
+        let mut minus = curve.clone();
+        plus.points_mut()[k].x += h;
+        minus.points_mut()[k].x -= h;
+        let fd = (total(&plus, &mut guidance) - total(&minus, &mut guidance)) / (2.0 * h);
+        assert!(
+            (fd - grad.points[k].x).abs() < 2e-3 * (1.0 + fd.abs()),
+            "point {k}: fd {fd} vs {}",
+            grad.points[k].x
+        );
+        let mut plus = curve.clone();
+        let mut minus = curve.clone();
+        plus.weights_mut()[k] -= h;
+        minus.weights_mut()[k] -= 3.0 * h;
+        // Weights start at 1 (the clamp's edge): differentiate just below it.
+        let fd = (total(&plus, &mut guidance) - total(&minus, &mut guidance)) / (2.0 * h);
+        let mut below = curve.clone();
+        below.weights_mut()[k] -= 2.0 * h;
+        let (_, g2) = optimize::loss_and_gradient(&below, &basis, &mut guidance, &params, step);
+        assert!(
+            (fd - g2.weights[k]).abs() < 2e-3 * (1.0 + fd.abs()),
+            "weight {k}: fd {fd} vs {}",
+            g2.weights[k]
+        );
+    }
+    let _ = CurveGradient::zeros(&curve);
+}
+
+#[test]
+fn targets_come_from_alpha_or_segmentation() {
+    let t = horse();
+    // horse.png is RGBA but opaque: a black silhouette thresholded against its white border.
+    assert_eq!(t.method, SubjectMethod::BorderThreshold);
+    let dolphin = Target::from_file(Path::new("fixtures/dolphin.png")).unwrap();
+    assert_eq!(dolphin.method, SubjectMethod::Alpha);
+    let area = t.mask_area() as f64 / (512.0 * 512.0);
+    assert!(area > 0.15 && area < 0.6, "horse covers {area}");
+    assert!(t.edges.contains(&Edge::Contour));
+    // The mask's bounding box fills 75 % of the canvas on its longer side.
+    let xs: Vec<usize> = (0..512 * 512)
+        .filter(|&i| t.mask[i])
+        .map(|i| i % 512)
+        .collect();
+    let width = xs.iter().max().unwrap() - xs.iter().min().unwrap() + 1;
+    assert!((width as f64 - 384.0).abs() <= 3.0, "width {width}");
+
+    // A photo: the subject is most of the frame and centred, not a patch of fur.
+    let c = Target::from_file(Path::new("fixtures/chelsea.png")).unwrap();
+    assert_eq!(c.method, SubjectMethod::ColourModel);
+    let src_area: f64 = {
+        let f = c.frame;
+        c.mask_area() as f64 * f.scale * f.scale / (f.width as f64 * f.height as f64)
+    };
+    assert!(
+        src_area > 0.4,
+        "chelsea subject covers {src_area} of the photo"
+    );
+    // The eyes are outlined: many edge pixels lie within the eye's radius (about 35 px in
+    // the photo) of each eye's centre.
+    let edges_near = |x: f64, y: f64| {
+        let at = (DVec2::new(x, y) - DVec2::from(c.frame.offset)) / c.frame.scale;
+        let r = 40.0 / c.frame.scale;
+        c.edge_pixels()
+            .iter()
+            .filter(|(p, _)| p.distance(at) < r)
+            .count()
+    };
+    let (left_eye, right_eye) = (edges_near(170.0, 112.0), edges_near(318.0, 135.0));
+    assert!(
+        left_eye > 40 && right_eye > 40,
+        "eye edges {left_eye} {right_eye}"
+    );
+
+    // A flat-colour scan: threshold against the border colour.
+    let mut img = image::RgbaImage::from_pixel(200, 150, image::Rgba([250, 250, 245, 255]));
+    for y in 40..110 {
+        for x in 50..160 {
+            img.put_pixel(x, y, image::Rgba([20, 30, 200, 255]));
+        }
+    }
+    let t = Target::from_image(&img, Path::new("box.png")).unwrap();
+    assert_eq!(t.method, SubjectMethod::BorderThreshold);
+}
+
+#[test]
+fn blank_and_corrupt_images_are_clear_errors() {
+    let blank = image::RgbaImage::from_pixel(300, 200, image::Rgba([128, 128, 128, 255]));
+    let e = Target::from_image(&blank, Path::new("blank.png")).unwrap_err();
+    assert!(matches!(e, TargetError::NoSubject { .. }));
+    assert!(e.to_string().contains("blank.png") && e.to_string().contains("no subject"));
+
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("broken.png");
+    let mut bytes = std::fs::read("fixtures/horse.png").unwrap();
+    bytes.truncate(bytes.len() / 3);
+    std::fs::write(&bad, &bytes).unwrap();
+    let e = Target::from_file(&bad).unwrap_err();
+    assert!(matches!(e, TargetError::Decode { .. }), "{e}");
+    assert!(e.to_string().contains("broken.png"));
+    let text = dir.path().join("notes.png");
+    std::fs::write(&text, "hello").unwrap();
+    assert!(Target::from_file(&text).is_err());
+}
+
+#[test]
+fn stipple_points_cover_the_mask() {
+    let t = horse();
+    let mut rng = Rng::new(4);
+    let pts = stipple::stipple(&t.mask, 512, 512, 200, 25, &mut rng);
+    assert_eq!(pts.len(), 200);
+    for p in &pts {
+        assert!(
+            t.mask[p.y as usize * 512 + p.x as usize],
+            "point {p} outside the mask"
+        );
+    }
+    // Lloyd relaxation spreads them: no two much closer than the mean spacing.
+    let spacing = (t.mask_area() as f64 / 200.0).sqrt();
+    let mut nearest = f64::INFINITY;
+    for i in 0..pts.len() {
+        for j in 0..i {
+            nearest = nearest.min(pts[i].distance(pts[j]));
+        }
+    }
+    assert!(
+        nearest > 0.3 * spacing,
+        "closest pair {nearest} vs spacing {spacing}"
+    );
+}
+
+#[test]
+fn tours_are_short_permutations_with_the_right_ends() {
+    // Points on a circle, shuffled: the optimal tour is the circle.
+    let n = 60;
+    let mut rng = Rng::new(8);
+    let mut pts: Vec<DVec2> = (0..n)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / n as f64;
+            DVec2::new(100.0 * a.cos(), 100.0 * a.sin())
+        })
+        .collect();
+    for i in (1..n).rev() {
+        pts.swap(i, rng.below(i + 1));
+    }
+    let path = tour::open_path(&pts);
+    let mut seen = path.clone();
+    seen.sort();
+    assert_eq!(seen, (0..n).collect::<Vec<_>>());
+    let chord = 2.0 * 100.0 * (std::f64::consts::PI / n as f64).sin();
+    let optimal_open = chord * (n - 1) as f64;
+    assert!((tour::path_length(&pts, &path) - optimal_open).abs() < 1e-6);
+
+    // Random points: fixed ends are the path's ends, and the path is far shorter than random.
+    let pts: Vec<DVec2> = (0..300)
+        .map(|_| DVec2::new(rng.uniform() * 500.0, rng.uniform() * 500.0))
+        .collect();
+    let path = tour::path_between(&pts, 17, 42);
+    assert_eq!((path[0], *path.last().unwrap()), (17, 42));
+    assert_eq!(path.len(), 300);
+    // A good tour of n uniform points in area A is about 0.7124·√(nA).
+    let bound = 0.7124 * (300.0f64 * 500.0 * 500.0).sqrt();
+    let len = tour::path_length(&pts, &path);
+    assert!(len < 1.1 * bound, "length {len} vs {bound}");
+}
+
+fn quick_params(steps: usize) -> GenerateParams {
+    let mut p = GenerateParams {
+        points: 120,
+        ..GenerateParams::default()
+    };
+    p.optimize.steps = steps;
+    p.optimize.samples = 800;
+    p
+}
+
+#[test]
+fn pruning_happens_under_the_sparsity_ramp() {
+    let source = Source::Image("fixtures/horse.png".into());
+    let mut p = quick_params(800);
+    p.optimize.sparsity = 6000.0;
+    let mut counts = Vec::new();
+    let g = generate::generate(&source, &p, |e| {
+        if let generate::Event::Step(r, c) = e {
+            assert!(c.weights().iter().all(|&w| (0.002..=1.0).contains(&w)));
+            counts.push(r.points);
+        }
+    })
+    .unwrap();
+    assert_eq!(counts.len(), 800);
+    assert!(
+        counts.windows(2).all(|w| w[1] <= w[0]),
+        "pruning is permanent"
+    );
+    assert!(counts[50] == 120, "little pruning early in the ramp");
+    assert!(
+        *counts.last().unwrap() < 100,
+        "points left: {:?}",
+        counts.last()
+    );
+    assert_eq!(g.drawing.curve.len(), *counts.last().unwrap());
+}
+
+#[test]
+fn fixed_and_horizontal_ends_are_honoured_exactly() {
+    let source = Source::Image("fixtures/horse.png".into());
+    let mut p = quick_params(200);
+    let (start, end) = (DVec2::new(20.0, 300.0), DVec2::new(380.0, 310.0));
+    p.ends = Ends::Fixed { start, end };
+    let g = generate::generate(&source, &p, |_| {}).unwrap();
+    let d = &g.drawing;
+    let s = d.source.to_source(d.curve.eval(0.0));
+    let e = d.source.to_source(d.curve.eval(1.0));
+    assert!(
+        s.distance(start) < 1e-9 && e.distance(end) < 1e-9,
+        "{s} {e}"
+    );
+
+    p.ends = Ends::Horizontal;
+    let g = generate::generate(&source, &p, |_| {}).unwrap();
+    let c = &g.drawing.curve;
+    let (a, b) = (c.eval(0.0), c.eval(1.0));
+    assert!((a.y - b.y).abs() < 1e-9, "start and end at one height");
+    assert!(a.x < b.x);
+    // Two spans of straight horizontal lead at each end.
+    for i in 0..=10 {
+        let t = i as f64 / 10.0 * 2.0 / c.spans() as f64;
+        assert!((c.eval(t).y - a.y).abs() < 1e-9);
+        assert!((c.eval(1.0 - t).y - b.y).abs() < 1e-9);
+    }
+    assert!(c.tangent(0.5 / c.spans() as f64).x > 0.99);
+}
+
+#[test]
+fn same_seed_same_drawing() {
+    let source = Source::Image("fixtures/dolphin.png".into());
+    let p = quick_params(150);
+    let a = generate::generate(&source, &p, |_| {}).unwrap();
+    let b = generate::generate(&source, &p, |_| {}).unwrap();
+    assert_eq!(a.drawing.to_json(), b.drawing.to_json());
+    let mut q = p.clone();
+    q.seed = 2;
+    let c = generate::generate(&source, &q, |_| {}).unwrap();
+    assert_ne!(a.drawing.curve, c.drawing.curve);
+}
+
+#[test]
+fn optimized_curve_is_shorter_and_closer_to_the_edges_than_its_tour() {
+    let source = Source::Image("fixtures/horse.png".into());
+    let mut p = GenerateParams::default();
+    p.optimize.steps = 800;
+    let g = generate::generate(&source, &p, |_| {}).unwrap();
+    let before = quality::measure(&g.initial, &g.target);
+    let after = quality::measure(&g.drawing.curve, &g.target);
+    assert!(
+        after.length_px < 0.75 * before.length_px,
+        "{before:?}\n{after:?}"
+    );
+    assert!(after.curve_to_edges_px < 0.5 * before.curve_to_edges_px);
+    assert!(after.control_points < before.control_points);
+    assert!(after.overdraw < 0.1);
+}
+
+#[test]
+fn letters_are_drawn_from_the_bundled_font() {
+    let source = Source::Text {
+        text: "A".into(),
+        font: None,
+    };
+    let mut p = GenerateParams::calligraphy();
+    p.optimize.steps = 200;
+    let g = generate::generate(&source, &p, |_| {}).unwrap();
+    assert_eq!(g.initial.len(), 97);
+    assert_eq!(g.target.method, SubjectMethod::Alpha);
+    let q = quality::measure(&g.drawing.curve, &g.target);
+    assert!(q.curve_to_edges_px < 4.0, "{q:?}");
+    let missing = Source::Text {
+        text: "A".into(),
+        font: Some("/no/such/font.ttf".into()),
+    };
+    assert!(matches!(
+        generate::generate(&missing, &p, |_| {}),
+        Err(GenerateError::Io { .. })
+    ));
+}
