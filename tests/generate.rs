@@ -305,6 +305,14 @@ fn blank_and_corrupt_images_are_clear_errors() {
     assert!(matches!(e, TargetError::NoSubject { .. }));
     assert!(e.to_string().contains("blank.png") && e.to_string().contains("no subject"));
 
+    // A smooth gradient has no subject either.
+    let gradient = image::RgbaImage::from_fn(400, 300, |x, _| {
+        let v = (x * 255 / 400) as u8;
+        image::Rgba([v, v, v, 255])
+    });
+    let e = Target::from_image(&gradient, Path::new("gradient.png")).unwrap_err();
+    assert!(e.to_string().contains("smooth shading"), "{e}");
+
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("broken.png");
     let mut bytes = std::fs::read("fixtures/horse.png").unwrap();
@@ -497,4 +505,77 @@ fn letters_are_drawn_from_the_bundled_font() {
         generate::generate(&missing, &p, |_| {}),
         Err(GenerateError::Io { .. })
     ));
+}
+
+/// A shaded ball on a grainy backdrop, like a photo: the curve follows the rim. (A backdrop
+/// lit unevenly enough to shift its tones across the frame still defeats the colour model;
+/// see the README's known weaknesses.)
+#[test]
+fn a_photo_like_ball_is_drawn_as_its_outline() {
+    let mut rng = Rng::new(12);
+    let img = image::RgbaImage::from_fn(400, 300, |x, y| {
+        let back = 80.0 + 60.0 * (rng.uniform() - 0.5);
+        let (dx, dy) = (x as f64 - 210.0, y as f64 - 150.0);
+        let d = (dx * dx + dy * dy).sqrt();
+        let v = if d < 80.0 {
+            245.0 - 0.5 * d - 0.2 * dx
+        } else {
+            back
+        };
+        let v = v.clamp(0.0, 255.0);
+        image::Rgba([v as u8, (v * 0.8) as u8, (v * 0.6) as u8, 255])
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ball.jpg");
+    image::DynamicImage::ImageRgba8(img)
+        .to_rgb8()
+        .save(&path)
+        .unwrap();
+    let mut p = GenerateParams::default();
+    p.optimize.steps = 600;
+    let g = generate::generate(&Source::Image(path), &p, |_| {}).unwrap();
+    assert_eq!(g.target.method, SubjectMethod::ColourModel);
+    // Every point of the curve lies near the ball's rim (radius 80 image px).
+    let d = &g.drawing;
+    let worst = d
+        .curve
+        .sample(400)
+        .iter()
+        .map(|&p| (d.source.to_source(p).distance(DVec2::new(210.0, 150.0)) - 80.0).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 12.0, "curve strays {worst} px from the rim");
+}
+
+#[test]
+fn overdraw_and_smoothness_are_measured() {
+    let target = horse();
+    // Out along y = 100 and back 1 px below it: almost all of it is overdrawn.
+    let mut pts: Vec<DVec2> = (0..=20)
+        .map(|i| DVec2::new(100.0 + 10.0 * i as f64, 100.0))
+        .collect();
+    pts.extend(
+        (0..=20)
+            .rev()
+            .map(|i| DVec2::new(100.0 + 10.0 * i as f64, 101.0)),
+    );
+    let hairpin = Urbs::new(pts).unwrap();
+    let q = quality::measure(&hairpin, &target);
+    assert!(q.overdraw > 0.8, "hairpin overdraw {}", q.overdraw);
+    // A circle: no overdraw, turning 2π over its length, no inflections.
+    let ring: Vec<DVec2> = (0..43)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / 40.0;
+            DVec2::new(256.0 + 100.0 * a.cos(), 256.0 + 100.0 * a.sin())
+        })
+        .collect();
+    let ring = Urbs::new(ring).unwrap();
+    let q = quality::measure(&ring, &target);
+    assert!(q.overdraw < 0.05, "ring overdraw {}", q.overdraw);
+    assert!(q.inflections_per_100px == 0.0);
+    let expected = 100.0 / 100.0; // 1 rad per 100 px on a radius-100 circle
+    assert!(
+        (q.turning_per_100px - expected).abs() < 0.05,
+        "{}",
+        q.turning_per_100px
+    );
 }

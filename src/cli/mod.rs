@@ -1,5 +1,6 @@
 //! clap definitions and dispatch. Exit status: 0 success, 1 failure, 2 usage (clap's own).
 
+mod bench;
 mod export;
 mod generate;
 mod machines;
@@ -30,6 +31,8 @@ enum Command {
     Export(export::Args),
     /// List the built-in machine profiles.
     Machines(machines::Args),
+    /// Measure speed and quality (the figures in BENCHMARKS.md).
+    Bench(bench::Args),
 }
 
 /// Settings every subcommand may read.
@@ -45,6 +48,7 @@ pub fn main() -> ExitCode {
         Command::Preview(args) => preview::run(&ctx, args),
         Command::Export(args) => export::run(&ctx, args),
         Command::Machines(args) => machines::run(&ctx, args),
+        Command::Bench(args) => bench::run(&ctx, args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

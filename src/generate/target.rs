@@ -100,9 +100,7 @@ impl Target {
         if w < 8 || h < 8 {
             return Err(no_subject("the image is smaller than 8 × 8 pixels"));
         }
-        let (mask, method) = subject_mask(image).ok_or_else(|| {
-            no_subject("the image is one flat colour (or nearly), with nothing to draw")
-        })?;
+        let (mask, method) = subject_mask(image).map_err(no_subject)?;
         let mask = fill_holes(&largest_component(&mask));
         let area = mask.pixels().filter(|p| p.0[0] > 0).count() as f64;
         let total = (w * h) as f64;
@@ -232,8 +230,8 @@ fn bilinear(p: DVec2, w: u32, h: u32, outside: Outside, f: impl Fn(u32, u32) -> 
         + f(x1, y1) * fx * fy
 }
 
-/// The subject mask at source resolution (255 = subject), or `None` for a flat image.
-fn subject_mask(image: &RgbaImage) -> Option<(GrayImage, SubjectMethod)> {
+/// The subject mask at source resolution (255 = subject), or why there is none.
+fn subject_mask(image: &RgbaImage) -> Result<(GrayImage, SubjectMethod), &'static str> {
     let (w, h) = image.dimensions();
     let total = (w * h) as usize;
     let transparent = image.pixels().filter(|p| p.0[3] < 128).count();
@@ -245,7 +243,7 @@ fn subject_mask(image: &RgbaImage) -> Option<(GrayImage, SubjectMethod)> {
                 0
             }])
         });
-        return Some((mask, SubjectMethod::Alpha));
+        return Ok((mask, SubjectMethod::Alpha));
     }
     let border = border_pixels(image);
     let bg = median_colour(&border);
@@ -256,7 +254,7 @@ fn subject_mask(image: &RgbaImage) -> Option<(GrayImage, SubjectMethod)> {
     });
     let max = distance.pixels().map(|p| p.0[0]).max().unwrap_or(0);
     if max < 8 {
-        return None;
+        return Err("the image is one flat colour (or nearly), with nothing to draw");
     }
     if spread < 12.0 {
         let t = imageproc::contrast::otsu_level(&distance).max(2);
@@ -267,9 +265,11 @@ fn subject_mask(image: &RgbaImage) -> Option<(GrayImage, SubjectMethod)> {
                 0
             }])
         });
-        return Some((mask, SubjectMethod::BorderThreshold));
+        return Ok((mask, SubjectMethod::BorderThreshold));
     }
-    Some((colour_model_mask(image), SubjectMethod::ColourModel))
+    colour_model_mask(image)
+        .map(|m| (m, SubjectMethod::ColourModel))
+        .ok_or("nothing stands out from its surroundings (only smooth shading or texture)")
 }
 
 fn rgb(p: [u8; 4]) -> [f64; 3] {
@@ -305,7 +305,7 @@ fn median_colour(pixels: &[[f64; 3]]) -> [f64; 3] {
 /// wide and kept as background, the subject by the rest; eight passes of relabelling by the
 /// log-likelihood ratio smoothed over 2 % of the image (the smoothing stands in for GrabCut's
 /// pairwise term), at a working size of at most 200 pixels.
-fn colour_model_mask(image: &RgbaImage) -> GrayImage {
+fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     let (w, h) = image.dimensions();
     let shrink = (w.max(h) as f64 / 200.0).max(1.0);
     let (sw, sh) = (
@@ -336,6 +336,9 @@ fn colour_model_mask(image: &RgbaImage) -> GrayImage {
         }
         subject = next;
     }
+    if outline_contrast(&small, &subject) < MIN_OUTLINE_CONTRAST {
+        return None;
+    }
     // The band only seeds the background model: a subject that runs off the photo's edge
     // keeps its pixels there (the contour along the frame is dropped from the edges later).
     let smooth = likelihood_ratio(&bins, &subject, sw, sh).blur(sigma);
@@ -347,7 +350,7 @@ fn colour_model_mask(image: &RgbaImage) -> GrayImage {
             0
         }])
     });
-    image::imageops::resize(&small_mask, w, h, image::imageops::FilterType::Triangle)
+    let mask = image::imageops::resize(&small_mask, w, h, image::imageops::FilterType::Triangle)
         .pixels()
         .map(|p| p.0[0])
         .collect::<Vec<u8>>()
@@ -358,7 +361,37 @@ fn colour_model_mask(image: &RgbaImage) -> GrayImage {
                 m.put_pixel(x as u32, y as u32, Luma([if v >= 128 { 255 } else { 0 }]));
             }
             m
-        })
+        });
+    Some(mask)
+}
+
+/// Below this mean colour step across the subject's outline (0–442 RGB distance, between
+/// pixels 4 px inside and 4 px outside at the working size, which spans the smoothing's
+/// overshoot), the "subject" is only a region of smooth shading, such as a gradient.
+const MIN_OUTLINE_CONTRAST: f64 = 20.0;
+
+/// Mean colour difference across the labelling's outline, away from the image frame.
+fn outline_contrast(small: &RgbaImage, subject: &[bool]) -> f64 {
+    const REACH: i64 = 4;
+    let (w, h) = (small.width() as i64, small.height() as i64);
+    let at = |x: i64, y: i64| subject[(y * w + x) as usize];
+    let (mut sum, mut count) = (0.0, 0usize);
+    for y in REACH..h - REACH {
+        for x in REACH..w - REACH {
+            if !at(x, y) {
+                continue;
+            }
+            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                if !at(x + dx, y + dy) {
+                    let px =
+                        |k: i64| rgb(small.get_pixel((x + k * dx) as u32, (y + k * dy) as u32).0);
+                    sum += colour_distance(px(1 - REACH), px(REACH));
+                    count += 1;
+                }
+            }
+        }
+    }
+    if count == 0 { 0.0 } else { sum / count as f64 }
 }
 
 /// Per-pixel log-likelihood ratio of subject vs background under colour histograms of the
@@ -513,6 +546,8 @@ fn edge_map(gray: &Field, mask: &[bool], on_frame: &[bool], settings: EdgeSettin
         Some(p) => {
             let g = sobel_magnitudes(&pre.blur(1.4), mask);
             let high = g[((g.len() as f64 * p) as usize).min(g.len().saturating_sub(1))];
+            // A floor keeps smooth shading (a gradient) from being read as edges.
+            let high = high.max(30.0);
             (0.4 * high as f32, high as f32)
         }
     };

@@ -78,13 +78,22 @@ fn spacing(points: &[DVec2]) -> f64 {
     (area / points.len().max(1) as f64).sqrt().max(1e-6)
 }
 
-/// An open path through all `points` (indices in visiting order), short by 2-opt and Or-opt.
-pub fn open_path(points: &[DVec2]) -> Vec<usize> {
+/// A closed tour through all `points` (indices in visiting order), short by 2-opt and Or-opt.
+pub fn closed_tour(points: &[DVec2]) -> Vec<usize> {
     if points.len() < 3 {
         return (0..points.len()).collect();
     }
     let inst = Instance { points, aux: None };
-    let tour = improve(&inst, nearest_neighbour(&inst, 0));
+    improve(&inst, nearest_neighbour(&inst, 0))
+}
+
+/// An open path through all `points`: the closed tour with its longest edge removed.
+pub fn open_path(points: &[DVec2]) -> Vec<usize> {
+    if points.len() < 3 {
+        return (0..points.len()).collect();
+    }
+    let tour = closed_tour(points);
+    let inst = Instance { points, aux: None };
     let n = tour.len();
     // Cut the longest edge.
     let cut = (0..n)
@@ -169,26 +178,85 @@ fn nearest_neighbour(inst: &Instance, first: usize) -> Vec<usize> {
     tour
 }
 
-/// 2-opt and Or-opt moves over neighbour lists with don't-look bits, to a local optimum.
-fn improve(inst: &Instance, mut tour: Vec<usize>) -> Vec<usize> {
+/// Perturbation rounds of the iterated local search, per node (capped by [`MAX_KICKS`]).
+const KICKS_PER_NODE: usize = 20;
+const MAX_KICKS: usize = 20_000;
+/// Largest span (in tour positions) of a segment double-bridge kick.
+const KICK_SPAN: usize = 50;
+
+/// Iterated local search: 2-opt and Or-opt over neighbour lists with don't-look bits to a
+/// local optimum, then rounds of a local double-bridge kick followed by local search from the
+/// touched nodes, kept when the tour gets shorter. Deterministic for a given instance.
+fn improve(inst: &Instance, tour: Vec<usize>) -> Vec<usize> {
     let n = tour.len();
-    if n < 5 {
+    if n < 8 {
         return tour;
     }
     let neighbours = inst.neighbours();
-    let mut pos = vec![0usize; n];
-    for (i, &c) in tour.iter().enumerate() {
-        pos[c] = i;
+    let mut search = LocalSearch {
+        inst,
+        neighbours: &neighbours,
+        pos: vec![0; n],
+        tour,
+    };
+    search.reindex();
+    search.run((0..n).collect());
+    let mut best = search.length();
+    let mut rng = super::rng::Rng::new(0x5EED ^ n as u64);
+    for _ in 0..(KICKS_PER_NODE * n).min(MAX_KICKS) {
+        let saved = search.tour.clone();
+        let touched = search.double_bridge(&mut rng);
+        search.run(touched);
+        let length = search.length();
+        if length < best - 1e-9 {
+            best = length;
+        } else {
+            search.tour = saved;
+            search.reindex();
+        }
     }
-    let mut active: std::collections::VecDeque<usize> = tour.iter().copied().collect();
-    let mut queued = vec![true; n];
-    const EPS: f64 = 1e-9;
-    while let Some(a) = active.pop_front() {
-        queued[a] = false;
-        let improved = two_opt_move(inst, &neighbours, &mut tour, &mut pos, a, EPS)
-            .or_else(|| or_opt_move(inst, &neighbours, &mut tour, &mut pos, a, EPS));
-        if let Some(touched) = improved {
-            for c in touched {
+    search.tour
+}
+
+struct LocalSearch<'a> {
+    inst: &'a Instance<'a>,
+    neighbours: &'a [Vec<usize>],
+    tour: Vec<usize>,
+    pos: Vec<usize>,
+}
+
+impl LocalSearch<'_> {
+    fn reindex(&mut self) {
+        for (i, &c) in self.tour.iter().enumerate() {
+            self.pos[c] = i;
+        }
+    }
+
+    fn length(&self) -> f64 {
+        let n = self.tour.len();
+        (0..n)
+            .map(|k| self.inst.dist(self.tour[k], self.tour[(k + 1) % n]))
+            .sum()
+    }
+
+    /// Improving moves until none is left, starting from the nodes in `queue`.
+    fn run(&mut self, queue: Vec<usize>) {
+        const EPS: f64 = 1e-9;
+        let n = self.tour.len();
+        let mut queued = vec![false; n];
+        let mut active = std::collections::VecDeque::new();
+        for c in queue {
+            if !queued[c] {
+                queued[c] = true;
+                active.push_back(c);
+            }
+        }
+        while let Some(a) = active.pop_front() {
+            queued[a] = false;
+            let (inst, nb) = (self.inst, self.neighbours);
+            let improved = two_opt_move(inst, nb, &mut self.tour, &mut self.pos, a, EPS)
+                .or_else(|| or_opt_move(inst, nb, &mut self.tour, &mut self.pos, a, EPS));
+            for c in improved.into_iter().flatten() {
                 if !queued[c] {
                     queued[c] = true;
                     active.push_back(c);
@@ -196,7 +264,35 @@ fn improve(inst: &Instance, mut tour: Vec<usize>) -> Vec<usize> {
             }
         }
     }
-    tour
+
+    /// Swaps two adjacent short segments B and C after a random position (A B C D → A C B D),
+    /// a move 2-opt and Or-opt cannot undo in one step; returns the nodes at the cuts.
+    fn double_bridge(&mut self, rng: &mut super::rng::Rng) -> Vec<usize> {
+        let n = self.tour.len();
+        let span = KICK_SPAN.min(n / 4).max(3);
+        let start = rng.below(n);
+        self.tour.rotate_left(start);
+        let mut cuts = [
+            1 + rng.below(span),
+            1 + rng.below(span),
+            1 + rng.below(span),
+        ];
+        cuts.sort_unstable();
+        let (a, b, c) = (cuts[0], cuts[1].max(cuts[0] + 1), cuts[2].max(cuts[1] + 2));
+        let c = c.min(n - 1);
+        let touched = [0, a, a + 1, b, b + 1, c, (c + 1) % n]
+            .iter()
+            .filter(|&&i| i < n)
+            .map(|&i| self.tour[i])
+            .collect();
+        // After the rotation A = 0..=a, B = a+1..=b, C = b+1..=c; swapping B and C is one
+        // rotation of their joint run.
+        if b < c {
+            self.tour[a + 1..=c].rotate_left(b - a);
+        }
+        self.reindex();
+        touched
+    }
 }
 
 fn succ(tour: &[usize], pos: &[usize], c: usize) -> usize {

@@ -1,0 +1,156 @@
+//! `sld bench`: the measurements behind BENCHMARKS.md, printed as Markdown tables.
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Instant;
+
+use glam::DVec2;
+use sld::generate::{self, GenerateParams, Source, quality, rng::Rng, tour};
+
+#[derive(Debug, clap::Subcommand)]
+pub enum Bench {
+    /// Default `sld generate` runs: wall time and quality of the result against its tour.
+    Generate {
+        /// Images to draw.
+        #[arg(required = true)]
+        images: Vec<PathBuf>,
+    },
+    /// Bézier fitting of drawings: segments and time for each fitter.
+    Fit {
+        /// Drawings (`.sld.json`).
+        #[arg(required = true)]
+        drawings: Vec<PathBuf>,
+    },
+    /// Tour length on random uniform instances, against LKH (PyPI `elkai`) when installed.
+    Tour {
+        /// Instance sizes.
+        #[arg(long, value_delimiter = ',', default_value = "385,1000,10000")]
+        sizes: Vec<usize>,
+    },
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    bench: Bench,
+}
+
+pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
+    match args.bench {
+        Bench::Generate { images } => bench_generate(&images),
+        Bench::Tour { sizes } => bench_tour(&sizes),
+        Bench::Fit { drawings } => bench_fit(&drawings),
+    }
+}
+
+fn bench_generate(images: &[PathBuf]) -> anyhow::Result<()> {
+    println!(
+        "| image | subject | time (s) | curve→edges px (init → final) | edges→curve px | \
+         length (diagonals) | points | overdraw | turning/100px | inflections/100px |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for image in images {
+        let params = GenerateParams::default();
+        let started = Instant::now();
+        let g = generate::generate(&Source::Image(image.clone()), &params, |_| {})?;
+        let secs = started.elapsed().as_secs_f64();
+        let a = quality::measure(&g.initial, &g.target);
+        let b = quality::measure(&g.drawing.curve, &g.target);
+        println!(
+            "| {} | {} | {:.1} | {:.1} → {:.1} | {:.1} → {:.1} | {:.1} → {:.1} | {} → {} | \
+             {:.3} → {:.3} | {:.1} → {:.1} | {:.2} → {:.2} |",
+            image.file_name().unwrap_or_default().to_string_lossy(),
+            g.target.method.name(),
+            secs,
+            a.curve_to_edges_px,
+            b.curve_to_edges_px,
+            a.edges_to_curve_px,
+            b.edges_to_curve_px,
+            a.length_diagonals,
+            b.length_diagonals,
+            a.control_points,
+            b.control_points,
+            a.overdraw,
+            b.overdraw,
+            a.turning_per_100px,
+            b.turning_per_100px,
+            a.inflections_per_100px,
+            b.inflections_per_100px,
+        );
+    }
+    Ok(())
+}
+
+fn bench_fit(drawings: &[PathBuf]) -> anyhow::Result<()> {
+    use sld::curve::Fitter;
+    println!("| drawing | control points | fitter | accuracy (px) | segments | time (ms) |");
+    println!("|---|---|---|---|---|---|");
+    for path in drawings {
+        let d = sld::drawing::Drawing::read(path)?;
+        for (fitter, name) in [(Fitter::Fewest, "fewest"), (Fitter::Fast, "fast")] {
+            for accuracy in [0.05, 0.2] {
+                let started = Instant::now();
+                let bez = d.curve.to_bezpath_with(accuracy, fitter);
+                let ms = started.elapsed().as_secs_f64() * 1e3;
+                println!(
+                    "| {} | {} | {name} | {accuracy} | {} | {ms:.1} |",
+                    path.file_name().unwrap_or_default().to_string_lossy(),
+                    d.curve.len(),
+                    bez.segments().count()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// LKH through elkai on the same points, scaled ×10⁶ (LKH rounds distances to integers).
+const ELKAI: &str = r#"
+import sys, math, elkai
+pts = [tuple(map(float, l.split())) for l in sys.stdin if l.strip()]
+tour = elkai.Coordinates2D({i: (x * 1e6, y * 1e6) for i, (x, y) in enumerate(pts)}).solve_tsp(runs=1)
+print(sum(math.dist(pts[tour[i]], pts[tour[i + 1]]) for i in range(len(tour) - 1)))
+"#;
+
+fn elkai_length(points: &[DVec2]) -> Option<(f64, f64)> {
+    use std::io::Write;
+    let started = Instant::now();
+    let mut child = Command::new("python3")
+        .args(["-c", ELKAI])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .ok()?;
+    let mut input = String::new();
+    for p in points {
+        input.push_str(&format!("{} {}\n", p.x, p.y));
+    }
+    child.stdin.take()?.write_all(input.as_bytes()).ok()?;
+    let out = child.wait_with_output().ok()?;
+    let len = String::from_utf8_lossy(&out.stdout).trim().parse().ok()?;
+    Some((len, started.elapsed().as_secs_f64()))
+}
+
+fn bench_tour(sizes: &[usize]) -> anyhow::Result<()> {
+    println!("| points | sld tour | sld time (s) | LKH (elkai) tour | LKH time (s) | sld / LKH |");
+    println!("|---|---|---|---|---|---|");
+    for &n in sizes {
+        let mut rng = Rng::new(n as u64);
+        let points: Vec<DVec2> = (0..n)
+            .map(|_| DVec2::new(rng.uniform(), rng.uniform()))
+            .collect();
+        let started = Instant::now();
+        let order = tour::closed_tour(&points);
+        let secs = started.elapsed().as_secs_f64();
+        let ours = tour::tour_length(&points, &order);
+        match elkai_length(&points) {
+            Some((lkh, lkh_secs)) => println!(
+                "| {n} | {ours:.4} | {secs:.2} | {lkh:.4} | {lkh_secs:.1} | {:.3} |",
+                ours / lkh
+            ),
+            None => println!("| {n} | {ours:.4} | {secs:.2} | (elkai not installed) | | |"),
+        }
+    }
+    Ok(())
+}
