@@ -4,6 +4,11 @@
 
 pub mod atomic;
 pub mod curve;
+pub mod decimal;
 pub mod drawing;
+pub mod estimate;
+pub mod export;
+pub mod gcode;
 pub mod generate;
+pub mod geom;
 pub mod machine;

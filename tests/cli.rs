@@ -19,7 +19,7 @@ fn help_lists_only_working_commands() {
     let out = sld(&["--help"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for cmd in ["generate", "preview", "export", "machines"] {
+    for cmd in ["generate", "preview", "export", "estimate", "machines"] {
         assert!(text.contains(cmd), "{cmd} missing from --help");
     }
     // Usage errors exit with 2.
@@ -164,4 +164,105 @@ fn text_mode_draws_a_letter() {
     assert!(out.status.success(), "{}", stderr(&out));
     let d = sld::drawing::Drawing::read(&json).unwrap();
     assert!(d.provenance.source.unwrap().contains("text \"S\""));
+}
+
+#[test]
+fn export_gcode_and_estimate_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("job.gcode");
+    let out = sld(&[
+        "export",
+        "fixtures/dolphin.sld.json",
+        "--format",
+        "gcode",
+        "--machine",
+        "ortur-lm2-pro",
+        "--width-mm",
+        "80",
+        "-o",
+        job.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&job).unwrap();
+    assert!(text.ends_with("M5\nG0 X0 Y0\n"));
+    let out = sld(&[
+        "estimate",
+        job.to_str().unwrap(),
+        "--machine",
+        "ortur-lm2-pro",
+        "--grbl-settings",
+        "fixtures/grbl-1.1h-settings.txt",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "total_seconds",
+        "cutting_seconds",
+        "travel_seconds",
+        "laser_on_seconds",
+        "cut_length_mm",
+        "travel_length_mm",
+        "lines",
+    ] {
+        assert!(v.get(key).is_some(), "{key} missing");
+    }
+    assert_eq!(v["lines"].as_u64().unwrap() as usize, text.lines().count());
+    // From the drawing directly: the same job, the same estimate.
+    let out2 = sld(&[
+        "estimate",
+        "fixtures/dolphin.sld.json",
+        "--machine",
+        "ortur-lm2-pro",
+        "--grbl-settings",
+        "fixtures/grbl-1.1h-settings.txt",
+        "--width-mm",
+        "80",
+        "--json",
+    ]);
+    let v2: serde_json::Value = serde_json::from_slice(&out2.stdout).unwrap();
+    assert_eq!(v["total_seconds"], v2["total_seconds"]);
+    // The table names the parts.
+    let out = sld(&[
+        "estimate",
+        job.to_str().unwrap(),
+        "--machine",
+        "ortur-lm2-pro",
+        "--baud",
+        "115200",
+    ]);
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("cutting") && table.contains("laser on") && table.contains("115200"));
+    // Off the bed: an error naming the overshoot, and no file.
+    let big = dir.path().join("big.gcode");
+    let out = sld(&[
+        "export",
+        "fixtures/dolphin.sld.json",
+        "--format",
+        "gcode",
+        "--machine",
+        "generic-grbl-laser",
+        "--width-mm",
+        "500",
+        "-o",
+        big.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(stderr(&out).contains("leaves the bed"));
+    assert!(!big.exists());
+    // A G-code line GRBL would reject names its line and column.
+    let bad = dir.path().join("bad.gcode");
+    std::fs::write(&bad, "G21\nG1 X1 F100\nG1 X2 Y3 Y4\n").unwrap();
+    let out = sld(&[
+        "estimate",
+        bad.to_str().unwrap(),
+        "--machine",
+        "generic-grbl-laser",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let msg = stderr(&out);
+    assert!(
+        msg.contains("line 3") && msg.contains("column 10") && msg.contains("error:25"),
+        "{msg}"
+    );
 }

@@ -15,6 +15,12 @@ pub enum Bench {
         #[arg(required = true)]
         images: Vec<PathBuf>,
     },
+    /// Estimator throughput: parse and plan a synthetic job of short moves.
+    Estimate {
+        /// Lines of G-code.
+        #[arg(long, default_value_t = 1_000_000)]
+        lines: usize,
+    },
     /// Bézier fitting of drawings: segments and time for each fitter.
     Fit {
         /// Drawings (`.sld.json`).
@@ -40,6 +46,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         Bench::Generate { images } => bench_generate(&images),
         Bench::Tour { sizes } => bench_tour(&sizes),
         Bench::Fit { drawings } => bench_fit(&drawings),
+        Bench::Estimate { lines } => bench_estimate(lines),
     }
 }
 
@@ -78,6 +85,43 @@ fn bench_generate(images: &[PathBuf]) -> anyhow::Result<()> {
             b.inflections_per_100px,
         );
     }
+    Ok(())
+}
+
+/// A spiral of 0.1–0.5 mm G1 moves at 3,000 mm/min, like a flattened drawing.
+fn synthetic_job(lines: usize) -> String {
+    let mut g = String::with_capacity(lines * 20);
+    g.push_str("G21 G90\nM4 S500\nG1 F3000\n");
+    for i in 0..lines.saturating_sub(4) {
+        let a = i as f64 * 0.01;
+        let r = 5.0 + 45.0 * i as f64 / lines as f64;
+        g.push_str(&format!(
+            "X{} Y{}\n",
+            sld::decimal::fixed3(100.0 + r * a.cos()),
+            sld::decimal::fixed3(100.0 + r * a.sin())
+        ));
+    }
+    g.push_str("M5\n");
+    g
+}
+
+fn bench_estimate(lines: usize) -> anyhow::Result<()> {
+    let job = synthetic_job(lines);
+    let settings = sld::machine::Profile::load("ortur-lm2-pro")?
+        .grbl
+        .expect("laser profile");
+    let started = Instant::now();
+    let e = sld::estimate::estimate(&job, &settings, None)?;
+    let secs = started.elapsed().as_secs_f64();
+    println!("| lines | bytes | wall time (s) | lines/s | estimated job time (s) |");
+    println!("|---|---|---|---|---|");
+    println!(
+        "| {} | {} | {secs:.3} | {:.0} | {:.1} |",
+        e.lines,
+        job.len(),
+        e.lines as f64 / secs,
+        e.total_seconds
+    );
     Ok(())
 }
 

@@ -2,13 +2,19 @@
 
 use std::path::PathBuf;
 
+use anyhow::bail;
 use sld::drawing::Drawing;
 use sld::drawing::svg::{self, SvgOptions};
+use sld::machine::Profile;
+
+use super::laser::LaserArgs;
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Format {
     /// One path in the source image's pixel frame.
     Svg,
+    /// GRBL 1.1 laser G-code for a laser profile (--machine).
+    Gcode,
 }
 
 #[derive(Debug, clap::Args)]
@@ -20,9 +26,11 @@ pub struct Args {
     /// Where to write the result.
     #[arg(short, long)]
     output: PathBuf,
-    /// Physical width written into the SVG (`width="120mm"`).
+    /// Machine profile (name or path), for machine formats.
     #[arg(long)]
-    width_mm: Option<f64>,
+    machine: Option<String>,
+    #[command(flatten)]
+    laser: LaserArgs,
 }
 
 pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
@@ -30,10 +38,20 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     match args.format {
         Format::Svg => {
             let options = SvgOptions {
-                width_mm: args.width_mm,
+                width_mm: args.laser.width_mm,
                 ..SvgOptions::default()
             };
             svg::write_svg(&drawing, &args.output, &options)?;
+        }
+        Format::Gcode => {
+            let Some(name) = &args.machine else {
+                bail!("--format gcode needs --machine (see `sld machines`)");
+            };
+            let profile = Profile::load(name)?;
+            let source = args.drawing.display().to_string();
+            let text = args.laser.job(&drawing, &source, &profile)?;
+            sld::atomic::write(&args.output, text.as_bytes())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", args.output.display()))?;
         }
     }
     if !ctx.quiet {

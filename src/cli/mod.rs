@@ -1,8 +1,10 @@
 //! clap definitions and dispatch. Exit status: 0 success, 1 failure, 2 usage (clap's own).
 
 mod bench;
+mod estimate;
 mod export;
 mod generate;
+mod laser;
 mod machines;
 mod preview;
 
@@ -29,6 +31,8 @@ enum Command {
     Preview(preview::Args),
     /// Export a drawing to another format.
     Export(export::Args),
+    /// Machine time of a G-code job or a drawing, from GRBL's planner, without a machine.
+    Estimate(estimate::Args),
     /// List the built-in machine profiles.
     Machines(machines::Args),
     /// Measure speed and quality (the figures in BENCHMARKS.md).
@@ -47,6 +51,7 @@ pub fn main() -> ExitCode {
         Command::Generate(args) => generate::run(&ctx, args),
         Command::Preview(args) => preview::run(&ctx, args),
         Command::Export(args) => export::run(&ctx, args),
+        Command::Estimate(args) => estimate::run(&ctx, args),
         Command::Machines(args) => machines::run(&ctx, args),
         Command::Bench(args) => bench::run(&ctx, args),
     };

@@ -11,6 +11,7 @@ use kurbo::{BezPath, PathEl};
 
 use super::{Drawing, DrawingError};
 use crate::curve::Fitter;
+use crate::decimal::fixed3 as num;
 
 /// How to write the SVG.
 #[derive(Debug, Clone)]
@@ -129,17 +130,6 @@ pub fn path_data(path: &BezPath) -> String {
         }
     }
     d
-}
-
-/// A number with at most 3 decimals, no trailing zeros, and never `-0`.
-pub fn num(v: f64) -> String {
-    let s = format!("{:.3}", v);
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" || s.is_empty() {
-        "0".into()
-    } else {
-        s.to_string()
-    }
 }
 
 fn escape(s: &str) -> String {

@@ -369,3 +369,66 @@ impl Profile {
         }
     }
 }
+
+/// A `$$` line that could not be used.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: line {line}: {message}")]
+pub struct DumpError {
+    pub path: PathBuf,
+    pub line: usize,
+    pub message: String,
+}
+
+impl GrblSettings {
+    /// Applies a `$$` dump as GRBL prints it (`$110=500.000`, one per line; `ok`, blank lines
+    /// and `[…]` messages are skipped). Settings that do not shape motion are ignored.
+    pub fn apply_dump(&mut self, text: &str, path: &Path) -> Result<(), DumpError> {
+        for (i, raw) in text.lines().enumerate() {
+            let line = raw.trim();
+            if line.is_empty() || line == "ok" || line.starts_with('[') {
+                continue;
+            }
+            let fail = |message: String| DumpError {
+                path: path.to_path_buf(),
+                line: i + 1,
+                message,
+            };
+            let body = line
+                .strip_prefix('$')
+                .ok_or_else(|| fail(format!("expected `$n=value`, found {line:?}")))?;
+            let (key, value) = body
+                .split_once('=')
+                .ok_or_else(|| fail(format!("expected `$n=value`, found {line:?}")))?;
+            // Some senders append a description: `$110=500.000 (x max rate, mm/min)`.
+            let value = value.split_whitespace().next().unwrap_or("");
+            let number: f64 = value
+                .parse()
+                .map_err(|_| fail(format!("${key} has no number: {value:?}")))?;
+            let key: u32 = key
+                .parse()
+                .map_err(|_| fail(format!("`${key}` is not a setting number")))?;
+            let positive = |v: f64| {
+                if v > 0.0 {
+                    Ok(v)
+                } else {
+                    Err(fail(format!("${key}={v} must be positive")))
+                }
+            };
+            match key {
+                11 => self.junction_deviation_mm = positive(number)?,
+                12 => self.arc_tolerance_mm = positive(number)?,
+                30 => self.spindle_max = positive(number)?,
+                31 => self.spindle_min = number,
+                32 => self.laser_mode = number != 0.0,
+                110 => self.max_rate_mm_min.x = positive(number)?,
+                111 => self.max_rate_mm_min.y = positive(number)?,
+                112 => self.max_rate_mm_min.z = positive(number)?,
+                120 => self.acceleration_mm_s2.x = positive(number)?,
+                121 => self.acceleration_mm_s2.y = positive(number)?,
+                122 => self.acceleration_mm_s2.z = positive(number)?,
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,107 @@
+//! `sld estimate job.gcode|drawing.sld.json --machine PROFILE [--grbl-settings $$.txt]`
+
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use sld::drawing::Drawing;
+use sld::estimate::{Estimate, estimate};
+use sld::machine::Profile;
+
+use super::laser::LaserArgs;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A G-code file, or a drawing (`.sld.json`) to build the laser job from first.
+    input: PathBuf,
+    /// Machine profile (name or path).
+    #[arg(long)]
+    machine: String,
+    /// The machine's own settings, a `$$` dump as GRBL prints it (overrides the profile).
+    #[arg(long)]
+    grbl_settings: Option<PathBuf>,
+    /// Also model the serial link at this speed (dense G-code can starve the planner).
+    #[arg(long)]
+    baud: Option<u32>,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    laser: LaserArgs,
+}
+
+pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
+    let profile = Profile::load(&args.machine)?;
+    let mut settings = profile
+        .grbl
+        .with_context(|| format!("{}: the profile has no [grbl] settings", profile.name))?;
+    if let Some(path) = &args.grbl_settings {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read the settings", path.display()))?;
+        settings.apply_dump(&text, path)?;
+    }
+    let is_drawing = args.input.to_string_lossy().ends_with(".json");
+    let gcode = if is_drawing {
+        let drawing = Drawing::read(&args.input)?;
+        args.laser
+            .job(&drawing, &args.input.display().to_string(), &profile)?
+    } else {
+        std::fs::read_to_string(&args.input)
+            .with_context(|| format!("{}: cannot read", args.input.display()))?
+    };
+    let e = estimate(&gcode, &settings, args.baud)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.input.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string(&e)?);
+    } else {
+        print_table(&e);
+    }
+    Ok(())
+}
+
+/// Minutes and seconds, as a person reads a job time.
+fn clock(seconds: f64) -> String {
+    let s = seconds.round() as u64;
+    format!(
+        "{}:{:02}:{:02} ({seconds:.1} s)",
+        s / 3600,
+        s / 60 % 60,
+        s % 60
+    )
+}
+
+pub fn print_table(e: &Estimate) {
+    println!("total        {}", clock(e.total_seconds));
+    println!(
+        "cutting      {}  {:.1} mm",
+        clock(e.cutting_seconds),
+        e.cut_length_mm
+    );
+    println!(
+        "travel       {}  {:.1} mm",
+        clock(e.travel_seconds),
+        e.travel_length_mm
+    );
+    println!("laser on     {}", clock(e.laser_on_seconds));
+    if e.dwell_seconds > 0.0 {
+        println!("dwell        {}", clock(e.dwell_seconds));
+    }
+    if let Some(baud) = e.baud {
+        // The first line's own transfer always costs a moment; report real starvation only.
+        if e.starved_seconds > 0.01 * e.total_seconds {
+            println!(
+                "serial       {} waiting for lines at {baud} baud: the link, not the machine, \
+                 limits this job",
+                clock(e.starved_seconds)
+            );
+        } else {
+            println!("serial       {baud} baud keeps up with the planner");
+        }
+    }
+    println!("lines        {}  ({} moves)", e.lines, e.moves);
+    if let Some([lo, hi]) = e.bounds_mm {
+        println!(
+            "bounds       X {:.2} … {:.2}  Y {:.2} … {:.2}  Z {:.2} … {:.2} mm",
+            lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+        );
+    }
+}

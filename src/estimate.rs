@@ -1,0 +1,118 @@
+//! Machine time of a G-code job without a machine: GRBL's planner run over the job, optionally
+//! fed through a serial link of a given speed, which starves the planner on dense G-code.
+
+use serde::Serialize;
+
+use crate::gcode::interpret::{Action, MachineState};
+use crate::gcode::parse::{self, Line, ProgramError};
+use crate::gcode::planner::{Limits, Planner};
+use crate::machine::GrblSettings;
+
+/// The estimate `sld estimate --json` prints.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Estimate {
+    pub total_seconds: f64,
+    pub cutting_seconds: f64,
+    pub travel_seconds: f64,
+    pub laser_on_seconds: f64,
+    pub cut_length_mm: f64,
+    pub travel_length_mm: f64,
+    pub lines: usize,
+    /// Straight moves the planner executed (arcs count their chords).
+    pub moves: usize,
+    pub dwell_seconds: f64,
+    /// Time the machine stood waiting for the serial link (only with a baud rate).
+    pub starved_seconds: f64,
+    pub baud: Option<u32>,
+    /// `[[min x, y, z], [max x, y, z]]` of all motion, mm.
+    pub bounds_mm: Option<[[f64; 3]; 2]>,
+}
+
+/// One thing the machine does, with the time its line has fully arrived.
+struct Item {
+    arrival: f64,
+    action: Action,
+}
+
+/// Estimates a program's run time on a machine with `settings`; with `baud`, lines arrive no
+/// faster than the link carries them (10 bits a byte, 8N1).
+pub fn estimate(
+    text: &str,
+    settings: &GrblSettings,
+    baud: Option<u32>,
+) -> Result<Estimate, ProgramError> {
+    let mut state = MachineState::new(settings.arc_tolerance_mm);
+    let bytes_per_second = baud.map(|b| b as f64 / 10.0);
+    let mut items = Vec::new();
+    let mut actions = Vec::new();
+    let mut sent = 0usize;
+    let mut lines = 0usize;
+    for (i, raw) in text.lines().enumerate() {
+        let line = parse::parse_line(raw).map_err(|error| ProgramError { line: i + 1, error })?;
+        lines += 1;
+        sent += raw.len() + 1;
+        let arrival = bytes_per_second.map_or(0.0, |r| sent as f64 / r);
+        if let Line::Block(block) = line {
+            if block.block_delete {
+                continue;
+            }
+            actions.clear();
+            state
+                .apply(&block, &mut actions)
+                .map_err(|error| ProgramError { line: i + 1, error })?;
+            items.extend(actions.drain(..).map(|action| Item { arrival, action }));
+        }
+    }
+    let totals = run(&items, Limits::from_grbl(settings));
+    Ok(Estimate {
+        total_seconds: totals.seconds,
+        cutting_seconds: totals.cutting_seconds,
+        travel_seconds: totals.travel_seconds,
+        laser_on_seconds: totals.laser_on_seconds,
+        cut_length_mm: totals.cut_length,
+        travel_length_mm: totals.travel_length,
+        lines,
+        moves: totals.moves,
+        dwell_seconds: totals.dwell_seconds,
+        starved_seconds: totals.starved_seconds,
+        baud,
+        bounds_mm: state.bounds.map(|(lo, hi)| [lo, hi]),
+    })
+}
+
+/// Executes the items: the planner takes every move that has arrived (up to its 15 blocks),
+/// runs the head block, and waits for the link when it has nothing to run.
+fn run(items: &[Item], limits: Limits) -> crate::gcode::planner::Totals {
+    let mut planner = Planner::new(limits);
+    let mut clock = 0.0;
+    let mut next = 0;
+    loop {
+        while next < items.len() && !planner.is_full() && items[next].arrival <= clock {
+            match &items[next].action {
+                Action::Move(m) => planner.push(*m),
+                Action::Sync { dwell_seconds } => {
+                    if !planner.is_empty() {
+                        break; // the sync waits for the planner to empty
+                    }
+                    planner.idle(*dwell_seconds, false);
+                    clock += dwell_seconds;
+                }
+            }
+            next += 1;
+        }
+        if planner.is_empty() {
+            if next >= items.len() {
+                break;
+            }
+            // Nothing to run: wait for the next line to arrive.
+            let wait = (items[next].arrival - clock).max(0.0);
+            planner.idle(wait, true);
+            clock += wait;
+            continue;
+        }
+        let before = planner.totals.seconds;
+        planner.execute_head();
+        clock += planner.totals.seconds - before;
+    }
+    planner.totals
+}

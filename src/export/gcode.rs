@@ -1,0 +1,215 @@
+//! GRBL 1.1 laser G-code from a placed path.
+//!
+//! A template (`gcode-templates/grbl-laser.gcode`, or the user's own) gives the header and
+//! footer around a `{{job}}` line, with placeholders `{source}`, `{machine}`, `{mode}` (M4 or
+//! M3), `{power}` (the S value), `{power_percent}`, `{feed}`, `{passes}` and the bounds
+//! `{min_x}` … `{max_y}`. Whatever the template says, the job itself always ends with `M5` and
+//! a `G0` to the park position: safety does not depend on a template.
+//!
+//! Each pass is a `G0` to the start (the laser is off during G0 in laser mode), an optional Z
+//! step down, then the whole curve as `G1` moves flattened within the tolerance; the first
+//! `G1` carries F and S, the rest are modal. Lines stay under GRBL's 79 characters, numbers
+//! have at most 3 decimals and never `-0`, and the same input always gives the same bytes.
+
+use kurbo::BezPath;
+
+use crate::decimal::fixed3;
+use crate::machine::Profile;
+
+/// The template shipped with sld.
+pub const DEFAULT_TEMPLATE: &str = include_str!("../../gcode-templates/grbl-laser.gcode");
+
+/// Job settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaserJob {
+    pub feed_mm_min: f64,
+    /// Percent of the profile's `$30`.
+    pub power_percent: f64,
+    /// M3 instead of M4 (dynamic power, off at standstill: better for engraving).
+    pub constant_power: bool,
+    pub passes: usize,
+    /// Lowered per pass after the first (mm), for cutting thicker stock; 0 for none.
+    pub z_step_mm: f64,
+    /// Flattening tolerance, mm.
+    pub tolerance_mm: f64,
+    pub source: String,
+}
+
+/// Errors building a job.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum GcodeError {
+    #[error("template has no `{{{{job}}}}` line")]
+    NoJobLine,
+    #[error("{0}")]
+    Setting(String),
+}
+
+/// Renders the job for `profile` (a laser profile with `[grbl]` and `[laser]`).
+pub fn laser_gcode(
+    path: &BezPath,
+    profile: &Profile,
+    job: &LaserJob,
+    template: &str,
+) -> Result<String, GcodeError> {
+    let grbl = profile
+        .grbl
+        .ok_or_else(|| GcodeError::Setting("the profile has no [grbl] settings".into()))?;
+    let laser = profile
+        .laser
+        .ok_or_else(|| GcodeError::Setting("the profile has no [laser] settings".into()))?;
+    if !(job.feed_mm_min > 0.0 && job.feed_mm_min.is_finite()) {
+        return Err(GcodeError::Setting(format!(
+            "--feed {} must be positive",
+            job.feed_mm_min
+        )));
+    }
+    if !(0.0..=100.0).contains(&job.power_percent) {
+        return Err(GcodeError::Setting(format!(
+            "--power {} must be between 0 and 100 %",
+            job.power_percent
+        )));
+    }
+    if job.passes == 0 {
+        return Err(GcodeError::Setting("--passes must be at least 1".into()));
+    }
+    if job.tolerance_mm.is_nan() || job.tolerance_mm <= 0.0 {
+        return Err(GcodeError::Setting("--tolerance must be positive".into()));
+    }
+    let (head, foot) = template
+        .split_once("{{job}}")
+        .ok_or(GcodeError::NoJobLine)?;
+    let s_value =
+        grbl.spindle_min + (grbl.spindle_max - grbl.spindle_min) * job.power_percent / 100.0;
+    let mode = if job.constant_power { "M3" } else { "M4" };
+    let points = flatten(path, job.tolerance_mm);
+    let (lo, hi) = points.iter().fold(
+        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+        |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1])],
+                [hi[0].max(p[0]), hi[1].max(p[1])],
+            )
+        },
+    );
+    let fill = |t: &str| {
+        t.replace("{source}", &sanitize(&job.source))
+            .replace("{machine}", &sanitize(&profile.name))
+            .replace("{mode}", mode)
+            .replace("{power}", &fixed3(s_value))
+            .replace("{power_percent}", &fixed3(job.power_percent))
+            .replace("{feed}", &fixed3(job.feed_mm_min))
+            .replace("{passes}", &job.passes.to_string())
+            .replace("{min_x}", &fixed3(lo[0]))
+            .replace("{min_y}", &fixed3(lo[1]))
+            .replace("{max_x}", &fixed3(hi[0]))
+            .replace("{max_y}", &fixed3(hi[1]))
+    };
+    let mut out = String::new();
+    push_lines(&mut out, &fill(head));
+    for pass in 0..job.passes {
+        let start = points[0];
+        out.push_str(&format!("G0 X{} Y{}\n", fixed3(start[0]), fixed3(start[1])));
+        if job.z_step_mm > 0.0 && pass > 0 {
+            out.push_str(&format!(
+                "G1 Z{} F{}\n",
+                fixed3(-job.z_step_mm * pass as f64),
+                fixed3(job.feed_mm_min)
+            ));
+        }
+        for (i, p) in points[1..].iter().enumerate() {
+            if i == 0 {
+                out.push_str(&format!(
+                    "G1 X{} Y{} F{} S{}\n",
+                    fixed3(p[0]),
+                    fixed3(p[1]),
+                    fixed3(job.feed_mm_min),
+                    fixed3(s_value)
+                ));
+            } else {
+                out.push_str(&format!("X{} Y{}\n", fixed3(p[0]), fixed3(p[1])));
+            }
+        }
+    }
+    push_lines(&mut out, &fill(foot));
+    out.push_str("M5\n");
+    if job.z_step_mm > 0.0 && job.passes > 1 {
+        out.push_str("G0 Z0\n");
+    }
+    out.push_str(&format!(
+        "G0 X{} Y{}\n",
+        fixed3(laser.park_mm[0]),
+        fixed3(laser.park_mm[1])
+    ));
+    Ok(out)
+}
+
+/// Appends template text line by line with `\n` endings, skipping blank lines.
+fn push_lines(out: &mut String, text: &str) {
+    for line in text.lines() {
+        let line = line.trim_end();
+        if !line.is_empty() {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+}
+
+/// Comments must not open or close other comments, nor run past GRBL's line limit.
+fn sanitize(s: &str) -> String {
+    s.chars()
+        .filter(|c| !matches!(c, '(' | ')' | ';' | '\n' | '\r'))
+        .take(40)
+        .collect()
+}
+
+/// The path as a polyline within `tolerance` (kurbo's flattening), repeated points dropped.
+pub fn flatten(path: &BezPath, tolerance: f64) -> Vec<[f64; 2]> {
+    let mut points: Vec<[f64; 2]> = Vec::new();
+    kurbo::flatten(path.iter(), tolerance, |el| {
+        let p = match el {
+            kurbo::PathEl::MoveTo(p) | kurbo::PathEl::LineTo(p) => p,
+            _ => return,
+        };
+        let q = [p.x, p.y];
+        // Points that print the same at 3 decimals would be zero-length moves.
+        if points
+            .last()
+            .is_none_or(|l| fixed3(l[0]) != fixed3(q[0]) || fixed3(l[1]) != fixed3(q[1]))
+        {
+            points.push(q);
+        }
+    });
+    points
+}
+
+/// Errors of [`drawing_job`].
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    #[error(transparent)]
+    Place(#[from] crate::geom::PlaceError),
+    #[error(transparent)]
+    Gcode(#[from] GcodeError),
+    #[error(transparent)]
+    Profile(#[from] crate::machine::ProfileError),
+}
+
+/// A drawing placed on a laser profile's bed and rendered as G-code: what `sld export
+/// --format gcode` writes and what `sld estimate drawing.sld.json` times.
+pub fn drawing_job(
+    drawing: &crate::drawing::Drawing,
+    profile: &Profile,
+    placement: &crate::geom::Placement,
+    job: &LaserJob,
+    template: &str,
+) -> Result<String, JobError> {
+    profile.expect_kind(crate::machine::Kind::Laser)?;
+    let bed = profile.bed.expect("laser profiles have a bed");
+    let margin = profile.laser.map_or(0.0, |l| l.margin_mm);
+    // Half the tolerance for fitting the curve, half for flattening it.
+    let path = crate::geom::place(drawing, &bed, placement, margin, job.tolerance_mm / 2.0)?;
+    let half = LaserJob {
+        tolerance_mm: job.tolerance_mm / 2.0,
+        ..job.clone()
+    };
+    Ok(laser_gcode(&path, profile, &half, template)?)
+}

@@ -1,0 +1,3 @@
+//! Outputs for machines: GRBL laser G-code ([`gcode`]).
+
+pub mod gcode;

@@ -1,0 +1,274 @@
+//! A nom parser for the G-code dialect GRBL 1.1 accepts, line by line, with GRBL's own error
+//! codes and the column of the fault.
+//!
+//! Spaces are ignored, letters are case-insensitive, `( … )` and `;` comments are dropped, a
+//! leading `/` marks block delete, `$` lines are system commands passed through whole. Numbers
+//! are `[+-]digits[.digits]` (no exponents, as GRBL reads them). One word per letter, except G
+//! and M (one per modal group, checked by the interpreter).
+
+use nom::IResult;
+use nom::Parser;
+use nom::bytes::complete::take_while;
+use nom::character::complete::{char, one_of};
+use nom::combinator::opt;
+
+/// The longest line GRBL takes (after spaces and comments are stripped), `error:11` beyond.
+pub const MAX_LINE: usize = 79;
+/// Most G or M words one block may carry (one per modal group).
+pub const MAX_CODES: usize = 6;
+
+/// Why a line is rejected, with the GRBL error code it would get.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("column {column}: {message} (GRBL error:{code})")]
+pub struct LineError {
+    /// 1-based column of the offending character.
+    pub column: usize,
+    pub code: u8,
+    pub message: String,
+}
+
+/// One parsed line. Lines are parsed one at a time and consumed at once, so the block stays
+/// inline (no allocation per line in the estimator's hot loop).
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Line {
+    /// Nothing but spaces and comments.
+    Empty,
+    /// A `$` system command, without the `$`.
+    System(String),
+    Block(Block),
+}
+
+/// A block of words. G and M codes are kept as written, in tenths (G38.2 → 382).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Block {
+    pub block_delete: bool,
+    pub g: Codes,
+    pub m: Codes,
+    /// Values of the other words, indexed by [`word_slot`].
+    pub values: [Option<f64>; SLOTS],
+}
+
+/// Up to [`MAX_CODES`] G or M codes, in tenths.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Codes {
+    len: u8,
+    codes: [u16; MAX_CODES],
+}
+
+impl Codes {
+    pub fn iter(&self) -> impl Iterator<Item = u16> + '_ {
+        self.codes[..self.len as usize].iter().copied()
+    }
+
+    pub fn contains(&self, code: u16) -> bool {
+        self.iter().any(|c| c == code)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    fn push(&mut self, code: u16) -> bool {
+        if (self.len as usize) < MAX_CODES {
+            self.codes[self.len as usize] = code;
+            self.len += 1;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// The value words GRBL knows besides G and M.
+pub const WORDS: &[u8; 15] = b"FSTNXYZIJKRPLAB";
+const SLOTS: usize = 15;
+
+/// Index of a value word's letter in [`Block::values`] (uppercase letters only).
+pub const fn word_slot(letter: u8) -> Option<usize> {
+    let mut i = 0;
+    while i < WORDS.len() {
+        if WORDS[i] == letter {
+            return Some(i);
+        }
+        i += 1;
+    }
+    None
+}
+
+impl Block {
+    pub fn get(&self, letter: u8) -> Option<f64> {
+        word_slot(letter).and_then(|i| self.values[i])
+    }
+
+    /// Whether any of X, Y, Z is present.
+    pub fn has_axis(&self) -> bool {
+        self.get(b'X').is_some() || self.get(b'Y').is_some() || self.get(b'Z').is_some()
+    }
+}
+
+fn err(column: usize, code: u8, message: impl Into<String>) -> LineError {
+    LineError {
+        column,
+        code,
+        message: message.into(),
+    }
+}
+
+/// A GRBL number: `[+-]digits[.digits]`, at least one digit.
+fn number(input: &str) -> IResult<&str, f64> {
+    let (rest, (sign, int, frac)) = (
+        opt(one_of("+-")),
+        take_while(|c: char| c.is_ascii_digit()),
+        opt((char('.'), take_while(|c: char| c.is_ascii_digit()))),
+    )
+        .parse(input)?;
+    let frac = frac.map_or("", |(_, f)| f);
+    if int.is_empty() && frac.is_empty() {
+        return Err(nom::Err::Error(nom::error::Error::new(
+            input,
+            nom::error::ErrorKind::Digit,
+        )));
+    }
+    let mut v = 0.0f64;
+    for b in int.bytes() {
+        v = v * 10.0 + f64::from(b - b'0');
+    }
+    let mut scale = 0.1;
+    for b in frac.bytes() {
+        v += f64::from(b - b'0') * scale;
+        scale *= 0.1;
+    }
+    Ok((rest, if sign == Some('-') { -v } else { v }))
+}
+
+/// Strips spaces and comments, keeping the column of each kept character.
+fn strip(text: &str) -> Result<(String, Vec<usize>), LineError> {
+    let mut out = String::with_capacity(text.len());
+    let mut cols = Vec::with_capacity(text.len());
+    let mut in_paren = None;
+    for (i, c) in text.chars().enumerate() {
+        let col = i + 1;
+        if let Some(open) = in_paren {
+            if c == ')' {
+                in_paren = None;
+            } else if c == '(' {
+                return Err(err(
+                    col,
+                    1,
+                    format!("comment opened at column {open} is not closed"),
+                ));
+            }
+            continue;
+        }
+        match c {
+            '(' => in_paren = Some(col),
+            ';' => break,
+            ' ' | '\t' | '\r' | '\n' => {}
+            _ => {
+                out.push(c);
+                cols.push(col);
+            }
+        }
+    }
+    if let Some(open) = in_paren {
+        return Err(err(open, 1, "comment is not closed"));
+    }
+    Ok((out, cols))
+}
+
+/// Parses one line of G-code (without its newline).
+pub fn parse_line(text: &str) -> Result<Line, LineError> {
+    let trimmed = text.trim_start();
+    if let Some(sys) = trimmed.strip_prefix('$') {
+        return Ok(Line::System(sys.trim_end().to_string()));
+    }
+    let (clean, cols) = strip(text)?;
+    if clean.len() > MAX_LINE {
+        return Err(err(
+            cols.get(MAX_LINE).copied().unwrap_or(1),
+            11,
+            format!("line has {} characters, GRBL takes {MAX_LINE}", clean.len()),
+        ));
+    }
+    if clean.is_empty() {
+        return Ok(Line::Empty);
+    }
+    let mut block = Block::default();
+    let mut rest = clean.as_str();
+    if let Some(r) = rest.strip_prefix('/') {
+        block.block_delete = true;
+        rest = r;
+    }
+    while !rest.is_empty() {
+        let at = clean.len() - rest.len();
+        let col = cols.get(at).copied().unwrap_or(1);
+        let c = rest.as_bytes()[0];
+        if !c.is_ascii_alphabetic() {
+            return Err(err(
+                col,
+                1,
+                format!(
+                    "expected a letter, found {:?}",
+                    rest.chars().next().unwrap_or(' ')
+                ),
+            ));
+        }
+        let letter = c.to_ascii_uppercase();
+        let (after, value) = number(&rest[1..])
+            .map_err(|_| err(col + 1, 2, format!("{} needs a number", letter as char)))?;
+        match letter {
+            b'G' | b'M' => {
+                let tenths = value * 10.0;
+                if value < 0.0 || (tenths - tenths.round()).abs() > 1e-6 {
+                    return Err(err(
+                        col,
+                        20,
+                        format!("{}{value} is not a command", letter as char),
+                    ));
+                }
+                let codes = if letter == b'G' {
+                    &mut block.g
+                } else {
+                    &mut block.m
+                };
+                if !codes.push(tenths.round() as u16) {
+                    return Err(err(col, 21, "too many commands in one block"));
+                }
+            }
+            _ => match word_slot(letter) {
+                Some(slot) => {
+                    if block.values[slot].is_some() {
+                        return Err(err(col, 25, format!("{} appears twice", letter as char)));
+                    }
+                    block.values[slot] = Some(value);
+                }
+                None => {
+                    return Err(err(
+                        col,
+                        20,
+                        format!("{} is not a word GRBL knows", letter as char),
+                    ));
+                }
+            },
+        }
+        rest = after;
+    }
+    Ok(Line::Block(block))
+}
+
+/// A line that failed, with its 1-based line number.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("line {line}, {error}")]
+pub struct ProgramError {
+    pub line: usize,
+    pub error: LineError,
+}
+
+/// Parses a whole program; the first bad line is an error naming its line and column.
+pub fn parse_program(text: &str) -> Result<Vec<Line>, ProgramError> {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| parse_line(l).map_err(|error| ProgramError { line: i + 1, error }))
+        .collect()
+}
