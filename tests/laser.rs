@@ -20,6 +20,7 @@ fn job() -> LaserJob {
         passes: 1,
         z_step_mm: 0.0,
         tolerance_mm: 0.02,
+        arcs: false,
         source: "horse (test)".into(),
     }
 }
@@ -80,6 +81,38 @@ fn the_job_stays_on_the_bed_ends_safely_and_parses() {
     assert!(e.laser_on_seconds > 0.9 * e.cutting_seconds);
 }
 
+/// Canvas → machine mm for a job scaled by `k` mm per source px (y flipped about `top`),
+/// translated so the curve's start lands on the job's first G0 (the path starts exactly there).
+/// Distance from `q` to the polyline `dense` (nearest vertex, then its two segments).
+fn distance_to_polyline(q: DVec2, dense: &[DVec2]) -> f64 {
+    let (i, _) = dense
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (i, c.distance_squared(q)))
+        .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+    let seg = |a: DVec2, b: DVec2| {
+        let ab = b - a;
+        let t = ((q - a).dot(ab) / ab.length_squared().max(1e-300)).clamp(0.0, 1.0);
+        q.distance(a + t * ab)
+    };
+    let mut d = dense[i].distance(q);
+    if i > 0 {
+        d = d.min(seg(dense[i - 1], dense[i]));
+    }
+    if i + 1 < dense.len() {
+        d = d.min(seg(dense[i], dense[i + 1]));
+    }
+    d
+}
+
+fn mm_map(d: &Drawing, job: &str, k: f64, top: f64) -> impl Fn(DVec2) -> DVec2 {
+    let start = job.lines().find_map(xy).unwrap();
+    let flip = move |s: DVec2| DVec2::new(s.x * k, (top - s.y) * k);
+    let origin = DVec2::new(start[0], start[1]) - flip(d.source.to_source(d.curve.eval(0.0)));
+    let frame = d.source;
+    move |p: DVec2| origin + flip(frame.to_source(p))
+}
+
 #[test]
 fn the_path_stays_within_the_tolerance_of_the_curve() {
     let profile = Profile::load("generic-grbl-laser").unwrap();
@@ -94,10 +127,7 @@ fn the_path_stays_within_the_tolerance_of_the_curve() {
     let (lo, hi) = d.curve.bounds();
     let (lo, hi) = (d.source.to_source(lo), d.source.to_source(hi));
     let k = 150.0 / (hi.x - lo.x);
-    let to_mm = |p: DVec2| {
-        let s = d.source.to_source(p);
-        DVec2::new(20.0 + (s.x - lo.x) * k, 30.0 + (hi.y - s.y) * k)
-    };
+    let to_mm = mm_map(&d, &text, k, hi.y);
     let dense: Vec<DVec2> = d
         .curve
         .sample(400 * d.curve.spans())
@@ -107,15 +137,10 @@ fn the_path_stays_within_the_tolerance_of_the_curve() {
     let mut worst: f64 = 0.0;
     // Every point up to the laser-off (the park move after it is not the drawing).
     for p in text.lines().take_while(|l| *l != "M5").filter_map(xy) {
-        let q = DVec2::new(p[0], p[1]);
-        let dmin = dense
-            .iter()
-            .map(|c| c.distance(q))
-            .fold(f64::INFINITY, f64::min);
-        worst = worst.max(dmin);
+        worst = worst.max(distance_to_polyline(DVec2::new(p[0], p[1]), &dense));
     }
-    // Tolerance, plus half a sample spacing of the reference and the 3-decimal rounding.
-    assert!(worst < 0.02 + 0.01 + 0.001, "worst {worst}");
+    // The tolerance, plus the 3-decimal rounding.
+    assert!(worst < 0.02 + 0.001, "worst {worst}");
 }
 
 #[test]
@@ -199,4 +224,72 @@ fn passes_power_modes_and_templates() {
     let embroidery = Profile::load("brother-se600").unwrap();
     let e = gcode::drawing_job(&d, &embroidery, &p, &job(), DEFAULT_TEMPLATE).unwrap_err();
     assert!(e.to_string().contains("laser"), "{e}");
+}
+
+#[test]
+fn arcs_cut_the_line_count_at_the_same_tolerance() {
+    let profile = Profile::load("ortur-lm2-pro").unwrap();
+    let d = horse();
+    let placement = Placement {
+        width_mm: Some(120.0),
+        ..Placement::default()
+    };
+    let lines = gcode::drawing_job(&d, &profile, &placement, &job(), DEFAULT_TEMPLATE).unwrap();
+    let mut arc_job = job();
+    arc_job.arcs = true;
+    let arcs = gcode::drawing_job(&d, &profile, &placement, &arc_job, DEFAULT_TEMPLATE).unwrap();
+    let (n_lines, n_arcs) = (lines.lines().count(), arcs.lines().count());
+    assert!(
+        n_arcs * 2 < n_lines,
+        "{n_arcs} arc lines vs {n_lines} G1 lines"
+    );
+    assert!(arcs.contains("G2 ") || arcs.contains("G3 "));
+    // GRBL accepts every arc (its radius check included) and the path has the same length.
+    let settings = profile.grbl.unwrap();
+    let a = estimate(&arcs, &settings, None).unwrap();
+    let l = estimate(&lines, &settings, None).unwrap();
+    assert!((a.cut_length_mm - l.cut_length_mm).abs() < 0.002 * l.cut_length_mm);
+    assert!((a.total_seconds - l.total_seconds).abs() < 0.02 * l.total_seconds);
+    // Points along every arc stay within the tolerance of the exact curve.
+    let (lo, hi) = d.curve.bounds();
+    let (lo, hi) = (d.source.to_source(lo), d.source.to_source(hi));
+    let k = 120.0 / (hi.x - lo.x);
+    let to_mm = mm_map(&d, &arcs, k, hi.y);
+    let dense: Vec<DVec2> = d
+        .curve
+        .sample(300 * d.curve.spans())
+        .into_iter()
+        .map(to_mm)
+        .collect();
+    let mut at = DVec2::ZERO;
+    let mut mode = "G1";
+    let mut worst: f64 = 0.0;
+    for line in arcs.lines().take_while(|l| *l != "M5") {
+        let Line::Block(b) = parse_line(line).unwrap() else {
+            continue;
+        };
+        if b.g.contains(20) {
+            mode = "G2";
+        } else if b.g.contains(30) {
+            mode = "G3";
+        } else if b.g.contains(10) || b.g.contains(0) {
+            mode = if b.g.contains(0) { "G0" } else { "G1" };
+        }
+        let Some(end) = b.get(b'X').zip(b.get(b'Y')).map(|(x, y)| DVec2::new(x, y)) else {
+            continue;
+        };
+        if mode == "G2" || mode == "G3" {
+            let centre = at + DVec2::new(b.get(b'I').unwrap(), b.get(b'J').unwrap());
+            let piece = sld::export::arcs::Piece::Arc {
+                end,
+                centre,
+                ccw: mode == "G3",
+            };
+            for q in sld::export::arcs::sample_piece(at, &piece, 12) {
+                worst = worst.max(distance_to_polyline(q, &dense));
+            }
+        }
+        at = end;
+    }
+    assert!(worst < 0.02 + 0.002, "arc strays {worst} mm");
 }

@@ -40,6 +40,9 @@ pub struct LaserArgs {
     /// Largest distance between the curve and the G-code path, mm.
     #[arg(long, default_value_t = 0.02)]
     pub tolerance: f64,
+    /// Write the curve as G2/G3 arcs (fitted within the tolerance) instead of G1 lines.
+    #[arg(long)]
+    pub arcs: bool,
     /// Header/footer template with a `{{job}}` line (gcode-templates/grbl-laser.gcode).
     #[arg(long)]
     pub template: Option<PathBuf>,
@@ -75,6 +78,7 @@ impl LaserArgs {
             passes: self.passes,
             z_step_mm: self.z_step,
             tolerance_mm: self.tolerance,
+            arcs: self.arcs,
             source: source.to_string(),
         };
         Ok(gcode::drawing_job(

@@ -11,8 +11,10 @@
 //! `G1` carries F and S, the rest are modal. Lines stay under GRBL's 79 characters, numbers
 //! have at most 3 decimals and never `-0`, and the same input always gives the same bytes.
 
+use glam::DVec2;
 use kurbo::BezPath;
 
+use super::arcs::Piece;
 use crate::decimal::fixed3;
 use crate::machine::Profile;
 
@@ -32,6 +34,8 @@ pub struct LaserJob {
     pub z_step_mm: f64,
     /// Flattening tolerance, mm.
     pub tolerance_mm: f64,
+    /// G2/G3 arcs instead of G1 polylines.
+    pub arcs: bool,
     pub source: String,
 }
 
@@ -81,16 +85,16 @@ pub fn laser_gcode(
     let s_value =
         grbl.spindle_min + (grbl.spindle_max - grbl.spindle_min) * job.power_percent / 100.0;
     let mode = if job.constant_power { "M3" } else { "M4" };
-    let points = flatten(path, job.tolerance_mm);
-    let (lo, hi) = points.iter().fold(
-        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
-        |(lo, hi), p| {
-            (
-                [lo[0].min(p[0]), lo[1].min(p[1])],
-                [hi[0].max(p[0]), hi[1].max(p[1])],
-            )
-        },
-    );
+    let (start, pieces) = if job.arcs {
+        super::arcs::fit(path, job.tolerance_mm)
+    } else {
+        let points = flatten(path, job.tolerance_mm);
+        let ends = points[1..].iter().map(|p| Piece::Line {
+            end: DVec2::new(p[0], p[1]),
+        });
+        (DVec2::new(points[0][0], points[0][1]), ends.collect())
+    };
+    let (lo, hi) = extent(start, &pieces);
     let fill = |t: &str| {
         t.replace("{source}", &sanitize(&job.source))
             .replace("{machine}", &sanitize(&profile.name))
@@ -107,27 +111,15 @@ pub fn laser_gcode(
     let mut out = String::new();
     push_lines(&mut out, &fill(head));
     for pass in 0..job.passes {
-        let start = points[0];
-        out.push_str(&format!("G0 X{} Y{}\n", fixed3(start[0]), fixed3(start[1])));
+        out.push_str(&format!("G0 X{} Y{}\n", fixed3(start.x), fixed3(start.y)));
         if job.z_step_mm > 0.0 && pass > 0 {
-            out.push_str(&format!(
-                "G1 Z{} F{}\n",
-                fixed3(-job.z_step_mm * pass as f64),
-                fixed3(job.feed_mm_min)
-            ));
+            let z = -job.z_step_mm * pass as f64;
+            out.push_str(&format!("G1 Z{} F{}\n", fixed3(z), fixed3(job.feed_mm_min)));
         }
-        for (i, p) in points[1..].iter().enumerate() {
-            if i == 0 {
-                out.push_str(&format!(
-                    "G1 X{} Y{} F{} S{}\n",
-                    fixed3(p[0]),
-                    fixed3(p[1]),
-                    fixed3(job.feed_mm_min),
-                    fixed3(s_value)
-                ));
-            } else {
-                out.push_str(&format!("X{} Y{}\n", fixed3(p[0]), fixed3(p[1])));
-            }
+        let mut moves = MoveWriter::new(start);
+        for (i, piece) in pieces.iter().enumerate() {
+            let first = (i == 0).then_some((job.feed_mm_min, s_value));
+            moves.write(&mut out, piece, first);
         }
     }
     push_lines(&mut out, &fill(foot));
@@ -141,6 +133,68 @@ pub fn laser_gcode(
         fixed3(laser.park_mm[1])
     ));
     Ok(out)
+}
+
+/// The bounding box of the moves, for the template's bounds placeholders.
+fn extent(start: DVec2, pieces: &[Piece]) -> ([f64; 2], [f64; 2]) {
+    let mut from = start;
+    let mut points = vec![start];
+    for p in pieces {
+        points.extend(super::arcs::sample_piece(from, p, 8));
+        from = p.end();
+    }
+    let (lo, hi) = crate::curve::bounds_of(&points);
+    ([lo.x, lo.y], [hi.x, hi.y])
+}
+
+/// Writes moves with modal G1/G2/G3, numbers as GRBL will read them: arc centres are given
+/// from the start point as written (rounded), so GRBL's radius check sees what we meant.
+struct MoveWriter {
+    /// The last point as written (3 decimals).
+    at: DVec2,
+    mode: Option<&'static str>,
+}
+
+impl MoveWriter {
+    fn new(start: DVec2) -> Self {
+        MoveWriter {
+            at: rounded(start),
+            mode: None,
+        }
+    }
+
+    /// Writes one move; `first` adds the feed and the S value.
+    fn write(&mut self, out: &mut String, piece: &Piece, first: Option<(f64, f64)>) {
+        let end = rounded(piece.end());
+        let (code, extra) = match *piece {
+            Piece::Line { .. } => ("G1", String::new()),
+            Piece::Arc { centre, ccw, .. } => {
+                let ij = centre - self.at;
+                (
+                    if ccw { "G3" } else { "G2" },
+                    format!(" I{} J{}", fixed3(ij.x), fixed3(ij.y)),
+                )
+            }
+        };
+        let mut line = String::new();
+        if self.mode != Some(code) {
+            line.push_str(code);
+            line.push(' ');
+            self.mode = Some(code);
+        }
+        line.push_str(&format!("X{} Y{}{extra}", fixed3(end.x), fixed3(end.y)));
+        if let Some((feed, s)) = first {
+            line.push_str(&format!(" F{} S{}", fixed3(feed), fixed3(s)));
+        }
+        out.push_str(&line);
+        out.push('\n');
+        self.at = end;
+    }
+}
+
+fn rounded(p: DVec2) -> DVec2 {
+    let r = |v: f64| fixed3(v).parse::<f64>().expect("fixed3 prints a number");
+    DVec2::new(r(p.x), r(p.y))
 }
 
 /// Appends template text line by line with `\n` endings, skipping blank lines.

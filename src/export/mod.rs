@@ -1,3 +1,4 @@
-//! Outputs for machines: GRBL laser G-code ([`gcode`]).
+//! Outputs for machines: GRBL laser G-code ([`gcode`]) with optional arcs ([`arcs`]).
 
+pub mod arcs;
 pub mod gcode;
