@@ -95,32 +95,24 @@ impl Field {
             .collect();
         let norm: f64 = kernel.iter().sum();
         let kernel: Vec<f64> = kernel.iter().map(|k| k / norm).collect();
-        let (w, h) = (self.width as isize, self.height as isize);
-        let mut tmp = Field::new(self.width, self.height);
-        for y in 0..h {
-            for x in 0..w {
-                let mut acc = 0.0;
-                for (k, &kv) in kernel.iter().enumerate() {
-                    let xx = x + k as isize - radius;
-                    if xx >= 0 && xx < w {
-                        acc += kv * self.data[(y * w + xx) as usize];
-                    }
-                }
-                tmp.data[(y * w + x) as usize] = acc;
-            }
-        }
+        let rows = self.convolve(&kernel, radius, 1, self.width);
+        rows.convolve(&kernel, radius, self.width, self.height)
+    }
+
+    /// One pass of a 1-D kernel along rows (`step` 1, `extent` the width) or columns (`step`
+    /// the width, `extent` the height), zero outside.
+    fn convolve(&self, kernel: &[f64], radius: isize, step: usize, extent: usize) -> Field {
         let mut out = Field::new(self.width, self.height);
-        for y in 0..h {
-            for x in 0..w {
-                let mut acc = 0.0;
-                for (k, &kv) in kernel.iter().enumerate() {
-                    let yy = y + k as isize - radius;
-                    if yy >= 0 && yy < h {
-                        acc += kv * tmp.data[(yy * w + x) as usize];
-                    }
+        for (i, o) in out.data.iter_mut().enumerate() {
+            let along = (i / step % extent) as isize;
+            let mut acc = 0.0;
+            for (k, &kv) in kernel.iter().enumerate() {
+                let j = along + k as isize - radius;
+                if j >= 0 && j < extent as isize {
+                    acc += kv * self.data[(i as isize + (j - along) * step as isize) as usize];
                 }
-                out.data[(y * w + x) as usize] = acc;
             }
+            *o = acc;
         }
         out
     }
