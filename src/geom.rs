@@ -40,12 +40,11 @@ pub enum PlaceError {
     BadSize(&'static str),
 }
 
-/// The drawing's path in machine mm, within `accuracy_mm` of the curve.
-pub fn place(
+/// The drawing's path at its physical size in mm, y up, rotated, centred on the origin,
+/// within `accuracy_mm` of the curve (the part of placement that needs no bed).
+pub fn to_mm(
     drawing: &Drawing,
-    bed: &Bed,
     placement: &Placement,
-    margin_mm: f64,
     accuracy_mm: f64,
 ) -> Result<BezPath, PlaceError> {
     let (lo, hi) = drawing.curve.bounds();
@@ -63,7 +62,6 @@ pub fn place(
         (None, Some(h)) => h / h_px,
         (None, None) => DEFAULT_WIDTH_MM / w_px,
     };
-    // Source px → mm with y up, centred on the origin, rotated.
     let centre = kurbo::Vec2::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y));
     let to_mm = Affine::rotate(placement.rotate_deg.to_radians())
         * Affine::scale_non_uniform(mm_per_px, -mm_per_px)
@@ -72,6 +70,18 @@ pub fn place(
     let mut path = drawing.curve.to_bezpath_with(accuracy_px, Fitter::Fast);
     path.apply_affine(drawing.source.affine());
     path.apply_affine(to_mm);
+    Ok(path)
+}
+
+/// The drawing's path in machine mm on `bed`, within `accuracy_mm` of the curve.
+pub fn place(
+    drawing: &Drawing,
+    bed: &Bed,
+    placement: &Placement,
+    margin_mm: f64,
+    accuracy_mm: f64,
+) -> Result<BezPath, PlaceError> {
+    let mut path = to_mm(drawing, placement, accuracy_mm)?;
     // Lower-left corner to `at` (bed view, y up), then into the machine's frame.
     let b = path.bounding_box();
     let at = placement.at.unwrap_or([margin_mm, margin_mm]);

@@ -8,6 +8,7 @@ use sld::estimate::{Estimate, estimate};
 use sld::machine::Profile;
 
 use super::laser::LaserArgs;
+use super::wire::WireArgs;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -27,10 +28,39 @@ pub struct Args {
     json: bool,
     #[command(flatten)]
     laser: LaserArgs,
+    #[command(flatten)]
+    wire: WireArgs,
 }
 
 pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let profile = Profile::load(&args.machine)?;
+    if profile.kind == sld::machine::Kind::Wire {
+        let drawing = Drawing::read(&args.input)?;
+        let (plan, settings) = super::wire::plan(
+            &drawing,
+            &profile,
+            &args.laser.placement(),
+            args.laser.tolerance,
+            &args.wire,
+        )?;
+        let e = sld::export::wire::estimate(&plan, &settings);
+        if args.json {
+            println!("{}", serde_json::to_string(&e)?);
+        } else {
+            println!("total        {}", clock(e.total_seconds));
+            println!("feeding      {}", clock(e.feed_seconds));
+            println!(
+                "bending      {}  ({} bends)",
+                clock(e.bend_seconds),
+                e.bends
+            );
+            println!(
+                "wire to cut  {:.1} mm (lead-in and lead-out included)",
+                e.wire_length_mm
+            );
+        }
+        return Ok(());
+    }
     let mut settings = profile
         .grbl
         .with_context(|| format!("{}: the profile has no [grbl] settings", profile.name))?;

@@ -8,6 +8,7 @@ use sld::drawing::svg::{self, SvgOptions};
 use sld::machine::Profile;
 
 use super::laser::LaserArgs;
+use super::wire::{self, WireArgs};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Format {
@@ -15,6 +16,14 @@ enum Format {
     Svg,
     /// GRBL 1.1 laser G-code for a laser profile (--machine).
     Gcode,
+    /// Wire bends as CSV: index,feed_mm,bend_deg,commanded_deg,rotate_deg (wire profile).
+    Bends,
+    /// The same bend plan as JSON, with crossings and deviation.
+    BendsJson,
+    /// A DIWire-style bend list (FEED / BEND / ROTATE lines).
+    Diwire,
+    /// G-code for a GRBL-driven bender with the profile's axis mapping.
+    WireGcode,
 }
 
 #[derive(Debug, clap::Args)]
@@ -31,6 +40,20 @@ pub struct Args {
     machine: Option<String>,
     #[command(flatten)]
     laser: LaserArgs,
+    #[command(flatten)]
+    wire: WireArgs,
+}
+
+fn machine(args: &Args) -> anyhow::Result<Profile> {
+    let Some(name) = &args.machine else {
+        bail!("this format needs --machine (see `sld machines`)");
+    };
+    Ok(Profile::load(name)?)
+}
+
+fn write(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
+    sld::atomic::write(path, text.as_bytes())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
 pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
@@ -44,14 +67,34 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             svg::write_svg(&drawing, &args.output, &options)?;
         }
         Format::Gcode => {
-            let Some(name) = &args.machine else {
-                bail!("--format gcode needs --machine (see `sld machines`)");
-            };
-            let profile = Profile::load(name)?;
+            let profile = machine(&args)?;
             let source = args.drawing.display().to_string();
             let text = args.laser.job(&drawing, &source, &profile)?;
-            sld::atomic::write(&args.output, text.as_bytes())
-                .map_err(|e| anyhow::anyhow!("{}: {e}", args.output.display()))?;
+            write(&args.output, &text)?;
+        }
+        Format::Bends | Format::BendsJson | Format::Diwire | Format::WireGcode => {
+            let profile = machine(&args)?;
+            let (plan, settings) = wire::plan(
+                &drawing,
+                &profile,
+                &args.laser.placement(),
+                args.laser.tolerance,
+                &args.wire,
+            )?;
+            let text = match args.format {
+                Format::Bends => sld::export::wire::to_csv(&plan),
+                Format::BendsJson => serde_json::to_string_pretty(&plan)? + "\n",
+                Format::Diwire => sld::export::wire::to_diwire(&plan),
+                _ => {
+                    let feed = settings.feed_speed_mm_s * 60.0;
+                    sld::export::wire::to_gcode(&plan, &settings, feed)
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", profile.name))?
+                }
+            };
+            write(&args.output, &text)?;
+            if !ctx.quiet {
+                wire::report(&plan, &args.output);
+            }
         }
     }
     if !ctx.quiet {

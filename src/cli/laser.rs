@@ -37,9 +37,10 @@ pub struct LaserArgs {
     /// Lower Z by this much per pass after the first, mm.
     #[arg(long, default_value_t = 0.0)]
     pub z_step: f64,
-    /// Largest distance between the curve and the G-code path, mm.
-    #[arg(long, default_value_t = 0.02)]
-    pub tolerance: f64,
+    /// Largest distance between the curve and the machine's path, mm (0.02 for lasers, 0.5 for
+    /// wire benders).
+    #[arg(long)]
+    pub tolerance: Option<f64>,
     /// Write the curve as G2/G3 arcs (fitted within the tolerance) instead of G1 lines.
     #[arg(long)]
     pub arcs: bool,
@@ -49,6 +50,16 @@ pub struct LaserArgs {
 }
 
 impl LaserArgs {
+    /// Size, position and rotation on the bed.
+    pub fn placement(&self) -> Placement {
+        Placement {
+            width_mm: self.width_mm,
+            height_mm: self.height_mm,
+            at: self.at.as_ref().map(|v| [v[0], v[1]]),
+            rotate_deg: self.rotate,
+        }
+    }
+
     /// The G-code of `drawing` on `profile`.
     pub fn job(
         &self,
@@ -62,12 +73,7 @@ impl LaserArgs {
                 .with_context(|| format!("{}: cannot read the template", p.display()))?,
             None => gcode::DEFAULT_TEMPLATE.to_string(),
         };
-        let placement = Placement {
-            width_mm: self.width_mm,
-            height_mm: self.height_mm,
-            at: self.at.as_ref().map(|v| [v[0], v[1]]),
-            rotate_deg: self.rotate,
-        };
+        let placement = self.placement();
         let job = LaserJob {
             feed_mm_min: self.feed.or(laser.map(|l| l.feed_mm_min)).unwrap_or(1000.0),
             power_percent: self
@@ -77,7 +83,7 @@ impl LaserArgs {
             constant_power: self.constant_power,
             passes: self.passes,
             z_step_mm: self.z_step,
-            tolerance_mm: self.tolerance,
+            tolerance_mm: self.tolerance.unwrap_or(0.02),
             arcs: self.arcs,
             source: source.to_string(),
         };

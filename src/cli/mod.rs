@@ -7,6 +7,7 @@ mod generate;
 mod laser;
 mod machines;
 mod preview;
+mod wire;
 
 use std::process::ExitCode;
 
