@@ -36,13 +36,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let profile = Profile::load(&args.machine)?;
     if profile.kind == sld::machine::Kind::Wire {
         let drawing = Drawing::read(&args.input)?;
-        let (plan, settings) = super::wire::plan(
-            &drawing,
-            &profile,
-            &args.laser.placement(),
-            args.laser.tolerance,
-            &args.wire,
-        )?;
+        let (plan, settings) = super::wire::plan(&drawing, &profile, &args.laser, &args.wire)?;
         let e = sld::export::wire::estimate(&plan, &settings);
         if args.json {
             println!("{}", serde_json::to_string(&e)?);

@@ -74,13 +74,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         }
         Format::Bends | Format::BendsJson | Format::Diwire | Format::WireGcode => {
             let profile = machine(&args)?;
-            let (plan, settings) = wire::plan(
-                &drawing,
-                &profile,
-                &args.laser.placement(),
-                args.laser.tolerance,
-                &args.wire,
-            )?;
+            let (plan, settings) = wire::plan(&drawing, &profile, &args.laser, &args.wire)?;
             let text = match args.format {
                 Format::Bends => sld::export::wire::to_csv(&plan),
                 Format::BendsJson => serde_json::to_string_pretty(&plan)? + "\n",

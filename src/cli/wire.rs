@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 use sld::drawing::Drawing;
 use sld::export::wire::{self, BendPlan};
-use sld::geom::Placement;
 use sld::machine::{Kind, Profile, WireSettings};
+
+use super::laser::LaserArgs;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct WireArgs {
@@ -24,13 +25,12 @@ pub struct WireArgs {
 /// Default wire tolerance, mm.
 const TOLERANCE_MM: f64 = 0.5;
 
-/// The bend plan of `drawing` at `placement` on a wire profile (`tolerance` mm, 0.5 by
-/// default).
+/// The bend plan of `drawing` on a wire profile, sized and toleranced by the shared placement
+/// options (`--tolerance` is 0.5 mm by default for wire).
 pub fn plan(
     drawing: &Drawing,
     profile: &Profile,
-    placement: &Placement,
-    tolerance: Option<f64>,
+    laser: &LaserArgs,
     args: &WireArgs,
 ) -> anyhow::Result<(BendPlan, WireSettings)> {
     profile.expect_kind(Kind::Wire)?;
@@ -38,8 +38,8 @@ pub fn plan(
         .wire
         .clone()
         .context("the profile has no [wire] table")?;
-    let curve = wire::drawing_polyline(drawing, placement)?;
-    let tolerance = tolerance.unwrap_or(TOLERANCE_MM);
+    let curve = wire::drawing_polyline(drawing, &laser.placement())?;
+    let tolerance = laser.tolerance.unwrap_or(TOLERANCE_MM);
     let plan = wire::plan(&curve, &settings, tolerance, args.hop, args.force)?;
     if let Some(path) = &args.wire_preview {
         let png = wire::preview_png(&curve, &plan, 1024).context("rendering the wire preview")?;
