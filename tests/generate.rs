@@ -579,3 +579,19 @@ fn overdraw_and_smoothness_are_measured() {
         q.turning_per_100px
     );
 }
+
+#[test]
+fn varying_width_follows_the_tone_and_exports_an_outline() {
+    let mut p = quick_params(300);
+    p.varying_width = true;
+    let g = generate::generate(&Source::Image("fixtures/cat.png".into()), &p, |_| {}).unwrap();
+    let widths = g.drawing.curve.widths().expect("widths").to_vec();
+    assert!(widths.iter().all(|&w| (0.1..=3.0).contains(&w)));
+    let (lo, hi) = widths
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &w| (a.min(w), b.max(w)));
+    assert!(hi - lo > 0.5, "widths vary with the tone: {lo}..{hi}");
+    let svg = sld::drawing::svg::to_svg(&g.drawing, &Default::default());
+    assert_eq!(svg.matches("<path").count(), 1);
+    assert!(svg.contains("fill=\"#000000\""));
+}

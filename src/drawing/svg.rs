@@ -35,12 +35,15 @@ impl Default for SvgOptions {
 }
 
 /// The drawing's path in source pixels: the centreline for constant width, else the outline.
+/// The outline's offset rails can loop where the width exceeds the radius of curvature, which
+/// makes kurbo's optimizing fitter panic (kurbo 0.13, fit.rs:646), so rails use the
+/// subdivision fitter.
 pub fn source_path(drawing: &Drawing, accuracy_px: f64) -> BezPath {
     let accuracy = accuracy_px / drawing.source.scale;
     let mut path = if drawing.curve.widths().is_some() {
         drawing
             .curve
-            .outline_path(accuracy, drawing.stroke_width_px / 2.0, Fitter::Fewest)
+            .outline_path(accuracy, drawing.stroke_width_px / 2.0, Fitter::Fast)
     } else {
         drawing.curve.to_bezpath(accuracy)
     };

@@ -169,26 +169,29 @@ pub struct ToneMatch {
 }
 
 impl ToneMatch {
-    /// The target's darkness at the raster's size, scaled so its mean equals `mean_ink`.
-    pub fn new(target: &Target, raster: &SoftRaster, mean_ink: f64) -> Self {
+    /// The target's darkness inside the subject at the raster's size.
+    pub fn new(target: &Target, raster: &SoftRaster) -> Self {
         let n = raster.size;
         let z = target.gray.width as f64 / n as f64;
         let mut t = Field::new(n, n);
         for y in 0..n {
             for x in 0..n {
                 let p = DVec2::new((x as f64 + 0.5) * z, (y as f64 + 0.5) * z);
-                t.data[y * n + x] = 1.0 - target.gray.sample(p);
-            }
-        }
-        let mean = t.data.iter().sum::<f64>() / t.data.len() as f64;
-        if mean > 0.0 {
-            for v in &mut t.data {
-                *v = (*v * mean_ink / mean).min(1.0);
+                let (cx, cy) = (
+                    (p.x as usize).min(target.gray.width - 1),
+                    (p.y as usize).min(target.gray.height - 1),
+                );
+                let inside = target.mask[cy * target.gray.width + cx];
+                t.data[y * n + x] = if inside {
+                    1.0 - target.gray.sample(p)
+                } else {
+                    0.0
+                };
             }
         }
         ToneMatch {
             target: t,
-            sigmas: vec![1.0, 2.0, 4.0, 8.0],
+            sigmas: vec![4.0, 8.0],
         }
     }
 }
@@ -198,8 +201,70 @@ impl PixelLoss for ToneMatch {
         "tone"
     }
 
+    /// The target is rescaled each step to the ink the curve lays down now (the scale is held
+    /// constant in the gradient), so the term moves ink from light to dark regions instead of
+    /// asking for more of it everywhere.
     fn loss(&mut self, ink: &Field, _step: usize, _steps: usize) -> (f64, Field) {
-        tone_loss(ink, &self.target, &self.sigmas)
+        let have = ink.data.iter().sum::<f64>();
+        let want = self.target.data.iter().sum::<f64>().max(1e-12);
+        let scaled = Field {
+            data: self.target.data.iter().map(|t| t * have / want).collect(),
+            ..self.target.clone()
+        };
+        tone_loss(ink, &scaled, &self.sigmas)
+    }
+}
+
+/// Stroke width that follows the image's tone: each sample's radius is pulled toward
+/// `min + (max − min) · darkness` of the (blurred) image under it, so dark regions get thick
+/// lines and light ones thin. Only the widths move; the line itself is placed by the other
+/// terms. (A tone match through the rasterizer cannot do this with a line: the line's ink sits
+/// on the line, the tone's ink spreads over the subject, and the widths all shrink.)
+pub struct WidthFromTone {
+    darkness: Field,
+    pub range: (f64, f64),
+    pub weight: f64,
+}
+
+impl WidthFromTone {
+    pub fn new(target: &Target, range: (f64, f64), weight: f64) -> Self {
+        let g = &target.gray;
+        let dark = Field {
+            data: g
+                .data
+                .iter()
+                .zip(&target.mask)
+                .map(|(v, &m)| if m { 1.0 - v } else { 0.0 })
+                .collect(),
+            ..g.clone()
+        };
+        WidthFromTone {
+            darkness: dark.blur(4.0),
+            range,
+            weight,
+        }
+    }
+}
+
+impl Guidance for WidthFromTone {
+    fn evaluate(
+        &mut self,
+        view: &SampleView,
+        _grad: &mut [DVec2],
+        grad_widths: Option<&mut [f64]>,
+    ) -> Terms {
+        let (Some(widths), Some(gw)) = (view.widths, grad_widths) else {
+            return Vec::new();
+        };
+        let m = widths.len() as f64;
+        let (lo, hi) = self.range;
+        let mut loss = 0.0;
+        for ((w, g), &p) in widths.iter().zip(gw.iter_mut()).zip(view.positions) {
+            let want = lo + (hi - lo) * self.darkness.sample(p).clamp(0.0, 1.0);
+            loss += (w - want) * (w - want) / m;
+            *g += self.weight * 2.0 * (w - want) / m;
+        }
+        vec![("width", self.weight * loss)]
     }
 }
 

@@ -26,7 +26,7 @@ use sha2::{Digest, Sha256};
 
 use crate::curve::{CurveError, Urbs};
 use crate::drawing::{Drawing, Provenance};
-use guidance::{Combined, EdgeChamfer, Guidance, RasterGuidance, ToneMatch};
+use guidance::{Combined, EdgeChamfer, Guidance, RasterGuidance, ToneMatch, WidthFromTone};
 use optimize::{OptimizeParams, StepReport};
 use raster::SoftRaster;
 use rng::Rng;
@@ -246,17 +246,18 @@ pub fn build_guidance(
         SubjectMethod::ColourModel => 1.0,
         _ => 3.0,
     };
+    // 128² keeps the image-space term to a few milliseconds a step.
     let raster = SoftRaster {
-        size: 256,
+        size: 128,
         canvas: target.canvas.width as f64,
         sigma: 1.0,
     };
-    let tone = |move_samples: bool, weight: f64| RasterGuidance {
+    let tone = RasterGuidance {
         raster,
-        loss: ToneMatch::new(target, &raster, 0.25),
-        weight,
+        loss: ToneMatch::new(target, &raster),
+        weight: 2000.0,
         radius: 1.0,
-        move_samples,
+        move_samples: true,
     };
     let chamfer = EdgeChamfer::new(
         target,
@@ -267,12 +268,12 @@ pub fn build_guidance(
     );
     match (params.guidance, params.varying_width) {
         (GuidanceKind::Edges, false) => Box::new(chamfer),
-        // Width follows tone: the chamfer places the line, the tone term only sets its width.
+        // Width follows tone: the chamfer places the line, the tone sets its width.
         (GuidanceKind::Edges, true) => Box::new(Combined(vec![
             Box::new(chamfer),
-            Box::new(tone(false, 2000.0)),
+            Box::new(WidthFromTone::new(target, (0.4, 2.5), 200.0)),
         ])),
-        (GuidanceKind::Tone, _) => Box::new(tone(true, 2000.0)),
+        (GuidanceKind::Tone, _) => Box::new(tone),
     }
 }
 
