@@ -11,4 +11,5 @@ pub mod export;
 pub mod gcode;
 pub mod generate;
 pub mod geom;
+pub mod grbl;
 pub mod machine;
