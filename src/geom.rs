@@ -6,6 +6,7 @@
 //! mirrors x. `at` is where the drawing's lower-left corner (as seen on the bed, front at the
 //! bottom) goes; by default it sits `margin` from the origin corner's edges.
 
+use glam::DVec2;
 use kurbo::{Affine, BezPath, Shape};
 
 use crate::curve::Fitter;
@@ -114,4 +115,29 @@ pub fn place(
     };
     path.apply_affine(to_machine);
     Ok(path)
+}
+
+/// Distance from `q` to the segment `a`–`b` (to `a` when the segment is a point).
+pub fn distance_to_segment(q: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let ab = b - a;
+    let len2 = ab.length_squared();
+    if len2 < 1e-24 {
+        return q.distance(a);
+    }
+    let t = ((q - a).dot(ab) / len2).clamp(0.0, 1.0);
+    q.distance(a + t * ab)
+}
+
+/// The path as a polyline within `tolerance` (kurbo's flattening), repeated points dropped.
+pub fn polyline(path: &BezPath, tolerance: f64) -> Vec<DVec2> {
+    let mut points: Vec<DVec2> = Vec::new();
+    kurbo::flatten(path.iter(), tolerance, |el| {
+        if let kurbo::PathEl::MoveTo(p) | kurbo::PathEl::LineTo(p) = el {
+            let q = DVec2::new(p.x, p.y);
+            if points.last().is_none_or(|l| l.distance(q) > 1e-9) {
+                points.push(q);
+            }
+        }
+    });
+    points
 }

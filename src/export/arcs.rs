@@ -11,6 +11,8 @@
 use glam::DVec2;
 use kurbo::BezPath;
 
+use crate::geom::distance_to_segment;
+
 /// One G-code move.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Piece {
@@ -41,23 +43,11 @@ const POINT_MARGIN: f64 = 0.85;
 /// and the chord is within any useful tolerance.
 const MAX_RADIUS: f64 = 5000.0;
 
-fn v(p: kurbo::Point) -> DVec2 {
-    DVec2::new(p.x, p.y)
-}
-
 /// Greedy arcs over a dense polyline of the path: from each point the longest run whose points
 /// all lie within `tolerance` of the circle through its first, middle and last points (or of
 /// its chord), found by doubling then bisection.
 pub fn fit(path: &BezPath, tolerance: f64) -> (DVec2, Vec<Piece>) {
-    let mut pts: Vec<DVec2> = Vec::new();
-    kurbo::flatten(path.iter(), tolerance / 8.0, |el| {
-        if let kurbo::PathEl::MoveTo(p) | kurbo::PathEl::LineTo(p) = el {
-            let q = v(p);
-            if pts.last().is_none_or(|l| l.distance(q) > 1e-9) {
-                pts.push(q);
-            }
-        }
-    });
+    let pts = crate::geom::polyline(path, tolerance / 8.0);
     let mut pieces = Vec::new();
     let mut i = 0;
     while i + 1 < pts.len() {
@@ -120,16 +110,6 @@ fn circumcentre(a: DVec2, b: DVec2, c: DVec2) -> Option<DVec2> {
         (a2 * (b.y - c.y) + b2 * (c.y - a.y) + c2 * (a.y - b.y)) / d,
         (a2 * (c.x - b.x) + b2 * (a.x - c.x) + c2 * (b.x - a.x)) / d,
     ))
-}
-
-fn distance_to_segment(q: DVec2, a: DVec2, b: DVec2) -> f64 {
-    let ab = b - a;
-    let len2 = ab.length_squared();
-    if len2 < 1e-24 {
-        return q.distance(a);
-    }
-    let t = ((q - a).dot(ab) / len2).clamp(0.0, 1.0);
-    q.distance(a + t * ab)
 }
 
 /// Distance from `q` to a piece starting at `from`.

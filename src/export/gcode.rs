@@ -89,10 +89,8 @@ pub fn laser_gcode(
         super::arcs::fit(path, job.tolerance_mm)
     } else {
         let points = flatten(path, job.tolerance_mm);
-        let ends = points[1..].iter().map(|p| Piece::Line {
-            end: DVec2::new(p[0], p[1]),
-        });
-        (DVec2::new(points[0][0], points[0][1]), ends.collect())
+        let ends = points[1..].iter().map(|&end| Piece::Line { end });
+        (points[0], ends.collect())
     };
     let (lo, hi) = extent(start, &pieces);
     let fill = |t: &str| {
@@ -216,23 +214,16 @@ fn sanitize(s: &str) -> String {
         .collect()
 }
 
-/// The path as a polyline within `tolerance` (kurbo's flattening), repeated points dropped.
-pub fn flatten(path: &BezPath, tolerance: f64) -> Vec<[f64; 2]> {
-    let mut points: Vec<[f64; 2]> = Vec::new();
-    kurbo::flatten(path.iter(), tolerance, |el| {
-        let p = match el {
-            kurbo::PathEl::MoveTo(p) | kurbo::PathEl::LineTo(p) => p,
-            _ => return,
-        };
-        let q = [p.x, p.y];
-        // Points that print the same at 3 decimals would be zero-length moves.
-        if points
-            .last()
-            .is_none_or(|l| fixed3(l[0]) != fixed3(q[0]) || fixed3(l[1]) != fixed3(q[1]))
-        {
+/// The path as G1 targets within `tolerance`: its polyline without the points that print the
+/// same at 3 decimals as the one before (they would be zero-length moves).
+pub fn flatten(path: &BezPath, tolerance: f64) -> Vec<DVec2> {
+    let mut points: Vec<DVec2> = Vec::new();
+    for q in crate::geom::polyline(path, tolerance) {
+        let same = |l: &DVec2| fixed3(l.x) == fixed3(q.x) && fixed3(l.y) == fixed3(q.y);
+        if !points.last().is_some_and(same) {
             points.push(q);
         }
-    });
+    }
     points
 }
 

@@ -12,6 +12,7 @@
 use glam::DVec2;
 use serde::Serialize;
 
+use crate::geom::distance_to_segment;
 use crate::machine::WireSettings;
 
 /// One row: feed, then bend (signed, counter-clockwise positive), then rotate the bend plane.
@@ -91,12 +92,6 @@ pub fn commanded(wire: &WireSettings, target: f64) -> f64 {
     } else {
         0.0
     }
-}
-
-fn distance_to_segment(q: DVec2, a: DVec2, b: DVec2) -> f64 {
-    let ab = b - a;
-    let t = ((q - a).dot(ab) / ab.length_squared().max(1e-300)).clamp(0.0, 1.0);
-    q.distance(a + t * ab)
 }
 
 fn wrap_deg(a: f64) -> f64 {
@@ -538,14 +533,5 @@ pub fn drawing_polyline(
     placement: &crate::geom::Placement,
 ) -> Result<Vec<DVec2>, crate::geom::PlaceError> {
     let path = crate::geom::to_mm(drawing, placement, 0.01)?;
-    let mut pts: Vec<DVec2> = Vec::new();
-    kurbo::flatten(path.iter(), 0.01, |el| {
-        if let kurbo::PathEl::MoveTo(p) | kurbo::PathEl::LineTo(p) = el {
-            let q = DVec2::new(p.x, p.y);
-            if pts.last().is_none_or(|l| l.distance(q) > 1e-9) {
-                pts.push(q);
-            }
-        }
-    });
-    Ok(pts)
+    Ok(crate::geom::polyline(&path, 0.01))
 }

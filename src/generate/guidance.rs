@@ -119,10 +119,6 @@ pub struct RasterGuidance<L: PixelLoss> {
     pub weight: f64,
     /// Stroke radius (canvas px) for constant-width curves.
     pub radius: f64,
-    /// Whether the pixel gradient moves the samples, or only the widths (with the edge
-    /// chamfer placing the line and the tone setting its width, a tone term on positions would
-    /// fill the silhouette with a meander).
-    pub move_samples: bool,
 }
 
 impl<L: PixelLoss> RasterGuidance<L> {
@@ -143,21 +139,15 @@ impl<L: PixelLoss> Guidance for RasterGuidance<L> {
         for v in &mut d_ink.data {
             *v *= self.weight;
         }
-        let mut local = vec![DVec2::ZERO; grad.len()];
         self.raster.backward(
             &rendered,
             view.positions,
             view.widths,
             self.radius,
             &d_ink,
-            &mut local,
+            grad,
             grad_widths,
         );
-        if self.move_samples {
-            for (g, l) in grad.iter_mut().zip(local) {
-                *g += l;
-            }
-        }
         vec![(self.loss.name(), self.weight * loss)]
     }
 }

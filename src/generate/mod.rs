@@ -257,7 +257,6 @@ pub fn build_guidance(
         loss: ToneMatch::new(target, &raster),
         weight: 2000.0,
         radius: 1.0,
-        move_samples: true,
     };
     let chamfer = EdgeChamfer::new(
         target,
