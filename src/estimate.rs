@@ -5,7 +5,9 @@ use serde::Serialize;
 
 use crate::gcode::interpret::{Action, MachineState};
 use crate::gcode::parse::{self, Line, ProgramError};
-use crate::gcode::planner::{Limits, Planner};
+use std::collections::VecDeque;
+
+use crate::gcode::planner::{Limits, Planner, Totals};
 use crate::machine::GrblSettings;
 
 /// The estimate `sld estimate --json` prints.
@@ -31,6 +33,8 @@ pub struct Estimate {
 /// One thing the machine does, with the time its line has fully arrived.
 struct Item {
     arrival: f64,
+    /// 0-based index of the line it came from.
+    line: usize,
     action: Action,
 }
 
@@ -41,6 +45,16 @@ pub fn estimate(
     settings: &GrblSettings,
     baud: Option<u32>,
 ) -> Result<Estimate, ProgramError> {
+    timeline(text, settings, baud).map(|(e, _)| e)
+}
+
+/// The estimate and, for each line of `text`, the machine time at which its work is done
+/// (non-decreasing): the driver's ETA reads it at the line the machine is on.
+pub fn timeline(
+    text: &str,
+    settings: &GrblSettings,
+    baud: Option<u32>,
+) -> Result<(Estimate, Vec<f64>), ProgramError> {
     let mut state = MachineState::new(settings.arc_tolerance_mm);
     let bytes_per_second = baud.map(|b| b as f64 / 10.0);
     let mut items = Vec::new();
@@ -60,11 +74,19 @@ pub fn estimate(
             state
                 .apply(&block, &mut actions)
                 .map_err(|error| ProgramError { line: i + 1, error })?;
-            items.extend(actions.drain(..).map(|action| Item { arrival, action }));
+            items.extend(actions.drain(..).map(|action| Item {
+                arrival,
+                line: i,
+                action,
+            }));
         }
     }
-    let totals = run(&items, Limits::from_grbl(settings));
-    Ok(Estimate {
+    let (totals, mut done) = run(&items, lines, Limits::from_grbl(settings));
+    // Lines without work (comments, modal settings) are done when the line before them is.
+    for i in 1..done.len() {
+        done[i] = done[i].max(done[i - 1]);
+    }
+    let estimate = Estimate {
         total_seconds: totals.seconds,
         cutting_seconds: totals.cutting_seconds,
         travel_seconds: totals.travel_seconds,
@@ -77,19 +99,30 @@ pub fn estimate(
         starved_seconds: totals.starved_seconds,
         baud,
         bounds_mm: state.bounds.map(|(lo, hi)| [lo, hi]),
-    })
+    };
+    Ok((estimate, done))
 }
 
 /// Executes the items: the planner takes every move that has arrived (up to its 15 blocks),
-/// runs the head block, and waits for the link when it has nothing to run.
-fn run(items: &[Item], limits: Limits) -> crate::gcode::planner::Totals {
+/// runs the head block, and waits for the link when it has nothing to run. Also returns when
+/// each of the `lines` lines finished.
+fn run(items: &[Item], lines: usize, limits: Limits) -> (Totals, Vec<f64>) {
     let mut planner = Planner::new(limits);
+    let mut done = vec![0.0f64; lines];
+    // The line of each block in the planner, in order.
+    let mut queued = VecDeque::new();
     let mut clock = 0.0;
     let mut next = 0;
     loop {
         while next < items.len() && !planner.is_full() && items[next].arrival <= clock {
+            let line = items[next].line;
             match &items[next].action {
-                Action::Move(m) => planner.push(*m),
+                Action::Move(m) => {
+                    if !Planner::is_negligible(m) {
+                        planner.push(*m);
+                        queued.push_back(line);
+                    }
+                }
                 Action::Sync { dwell_seconds } => {
                     if !planner.is_empty() {
                         break; // the sync waits for the planner to empty
@@ -98,6 +131,7 @@ fn run(items: &[Item], limits: Limits) -> crate::gcode::planner::Totals {
                     clock += dwell_seconds;
                 }
             }
+            done[line] = done[line].max(clock);
             next += 1;
         }
         if planner.is_empty() {
@@ -110,9 +144,10 @@ fn run(items: &[Item], limits: Limits) -> crate::gcode::planner::Totals {
             clock += wait;
             continue;
         }
-        let before = planner.totals.seconds;
-        planner.execute_head();
-        clock += planner.totals.seconds - before;
+        clock += planner.execute_head().unwrap_or(0.0);
+        if let Some(line) = queued.pop_front() {
+            done[line] = clock;
+        }
     }
-    planner.totals
+    (planner.totals, done)
 }

@@ -71,6 +71,52 @@ impl MachineState {
         self.spindle != Spindle::Off && self.power > 0.0
     }
 
+    /// G-code that brings a freshly reset controller into this state, moving there with the
+    /// laser off: the preamble of a resumed job (`--from-line`). Coolant is not restored (a
+    /// laser job has none). An arc motion mode is not restored either: GRBL refuses a bare
+    /// G2/G3, so the resumed line must name its own (sld's exporter writes it on every arc).
+    pub fn resume_preamble(&self) -> Vec<String> {
+        use crate::decimal::fixed3;
+        let [x, y, z] = self.position;
+        let mut out = vec![
+            "M5".to_string(),
+            "G21 G90 G94".to_string(),
+            format!("G0 X{} Y{} Z{}", fixed3(x), fixed3(y), fixed3(z)),
+        ];
+        let mut modes = Vec::new();
+        if self.inches {
+            modes.push("G20");
+        }
+        if self.relative {
+            modes.push("G91");
+        }
+        if self.inverse_time {
+            modes.push("G93");
+        }
+        if !modes.is_empty() {
+            out.push(modes.join(" "));
+        }
+        let motion = match self.motion {
+            Motion::Rapid => Some("G0"),
+            Motion::Linear => Some("G1"),
+            Motion::ArcCw | Motion::ArcCcw => None,
+        };
+        let feed = self
+            .feed
+            .filter(|_| !self.inverse_time)
+            .map(|f| format!("F{}", fixed3(if self.inches { f / 25.4 } else { f })));
+        let words: Vec<String> = motion.map(String::from).into_iter().chain(feed).collect();
+        if !words.is_empty() {
+            out.push(words.join(" "));
+        }
+        out.push(match self.spindle {
+            Spindle::Off => format!("S{}", fixed3(self.power)),
+            Spindle::Clockwise => format!("M3 S{}", fixed3(self.power)),
+            Spindle::CounterClockwise => format!("M4 S{}", fixed3(self.power)),
+        });
+        out
+    }
+
     fn err(code: u8, message: impl Into<String>) -> LineError {
         LineError {
             column: 1,

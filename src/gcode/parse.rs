@@ -142,6 +142,12 @@ fn number(input: &str) -> IResult<&str, f64> {
     Ok((rest, if sign == Some('-') { -v } else { v }))
 }
 
+/// The line as a sender transmits it: spaces and comments stripped (GRBL ignores them, and
+/// every byte saved is serial bandwidth).
+pub fn compact(text: &str) -> Result<String, LineError> {
+    strip(text).map(|(s, _)| s)
+}
+
 /// Strips spaces and comments, keeping the column of each kept character.
 fn strip(text: &str) -> Result<(String, Vec<usize>), LineError> {
     let mut out = String::with_capacity(text.len());

@@ -122,13 +122,25 @@ impl Planner {
         self.buffer.is_empty()
     }
 
-    /// Adds a move (GRBL's `plan_buffer_line`) and replans; zero-length moves are dropped.
-    pub fn push(&mut self, m: Move) {
+    /// Blocks waiting in the buffer.
+    pub fn len(&self) -> usize {
+        self.buffer.len()
+    }
+
+    /// Whether GRBL's planner would drop a move this short (it plans no zero-length block).
+    pub fn is_negligible(m: &Move) -> bool {
         let d = m.delta;
-        let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        if length < 1e-6 {
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() < 1e-6
+    }
+
+    /// Adds a move (GRBL's `plan_buffer_line`) and replans; zero-length moves are dropped
+    /// (see [`Planner::is_negligible`]).
+    pub fn push(&mut self, m: Move) {
+        if Self::is_negligible(&m) {
             return;
         }
+        let d = m.delta;
+        let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         let unit = [d[0] / length, d[1] / length, d[2] / length];
         let acceleration = Limits::along(&self.limits.acceleration, &unit);
         let max_rate = Limits::along(&self.limits.max_rate, &unit);
@@ -191,11 +203,10 @@ impl Planner {
         }
     }
 
-    /// Executes the head block (it is the one the steppers run) and removes it.
-    pub fn execute_head(&mut self) {
-        let Some(b) = self.buffer.pop_front() else {
-            return;
-        };
+    /// Executes the head block (it is the one the steppers run), removes it, and returns how
+    /// long it takes; `None` when the buffer is empty.
+    pub fn execute_head(&mut self) -> Option<f64> {
+        let b = self.buffer.pop_front()?;
         let exit = self.buffer.front().map_or(0.0, |n| n.entry_speed_sqr);
         let t = block_time(
             b.millimeters,
@@ -217,6 +228,7 @@ impl Planner {
         if b.laser_on && !b.rapid {
             totals.laser_on_seconds += t;
         }
+        Some(t)
     }
 
     /// Runs every buffered block to a stop (a planner sync: M3/M4/M5 changes, G4, the end).

@@ -1,4 +1,10 @@
-//! The GRBL 1.1 serial protocol: what the controller says ([`protocol`]). The streamer, the
-//! transport and the simulator come with the driver issue.
+//! The GRBL 1.1 serial protocol and its driver: what the controller says ([`protocol`]), a job
+//! ready to stream ([`job`]), the streamer with its safety stops ([`stream`]), and a simulated
+//! controller ([`device`]) on a pseudo-terminal ([`sim`]) to test them against.
 
+pub mod device;
+pub mod job;
+pub mod link;
 pub mod protocol;
+pub mod sim;
+pub mod stream;

@@ -1,0 +1,842 @@
+//! A GRBL 1.1 controller at the byte level, without any I/O: bytes come in ([`Device::receive`],
+//! GRBL's serial interrupt), time passes ([`Device::step`], its main loop and steppers), and
+//! bytes go out ([`Device::take_output`]). [`super::sim`] puts it on a pseudo-terminal.
+//!
+//! What it models, because senders get each of these wrong: a receive buffer that drops bytes
+//! when a host overfills it (and counts them), realtime bytes picked out before the buffer,
+//! `ok` held back while the 15-block planner is full, motion timed by the estimator's planner,
+//! feed hold, soft reset (`ALARM:3` when it interrupts motion), the alarm lock and `$X`, check
+//! mode, soft limits (`ALARM:2`) and the laser's state per move. Faults for tests are keyed on
+//! the count of G-code lines received (`$` commands and blank lines do not count).
+
+use std::collections::VecDeque;
+
+use crate::decimal::fixed3;
+use crate::gcode::interpret::{Action, MachineState};
+use crate::gcode::parse::{Line, parse_line};
+use crate::gcode::planner::{Limits, Move, PLANNER_BLOCKS, Planner};
+use crate::machine::GrblSettings;
+
+/// What the controller says after a reset.
+pub const BANNER: &str = "Grbl 1.1h ['$' for help]";
+
+/// Faults to inject, each at the `N`th G-code line received (1-based).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Faults {
+    /// The link goes down when line N reaches the parser: line N and whatever follows it are
+    /// lost with the link, while the planner finishes what it already holds (a USB cable pulled
+    /// from a controller that keeps power).
+    pub drop_at_line: Option<usize>,
+    /// Answer `error:code` to line N instead of running it.
+    pub error_at_line: Option<(usize, u8)>,
+    /// Reset (as if 0x18 arrived) when line N arrives.
+    pub reset_at_line: Option<usize>,
+    /// Run line N but never send its `ok`.
+    pub withhold_ok_at_line: Option<usize>,
+    /// Send line N's `ok` only after this many seconds of device time.
+    pub delay_ok: Option<(usize, f64)>,
+    /// Flip a bit of the Nth byte received into the buffer (1-based, realtime bytes excluded).
+    pub corrupt_byte: Option<usize>,
+}
+
+impl Faults {
+    /// Adds one fault written as `drop-at=N`, `error-at=N:CODE`, `reset-at=N`,
+    /// `withhold-ok-at=N`, `delay-ok-at=N:SECONDS` or `corrupt-byte=N`.
+    pub fn add(&mut self, spec: &str) -> Result<(), String> {
+        let (name, value) = spec
+            .split_once('=')
+            .ok_or_else(|| format!("fault {spec:?}: expected NAME=VALUE"))?;
+        let bad = || format!("fault {spec:?}: bad value {value:?}");
+        let number = |v: &str| v.parse::<usize>().map_err(|_| bad());
+        let pair = || value.split_once(':').ok_or_else(bad);
+        match name {
+            "drop-at" => self.drop_at_line = Some(number(value)?),
+            "reset-at" => self.reset_at_line = Some(number(value)?),
+            "withhold-ok-at" => self.withhold_ok_at_line = Some(number(value)?),
+            "corrupt-byte" => self.corrupt_byte = Some(number(value)?),
+            "error-at" => {
+                let (n, code) = pair()?;
+                self.error_at_line = Some((number(n)?, code.parse().map_err(|_| bad())?));
+            }
+            "delay-ok-at" => {
+                let (n, secs) = pair()?;
+                self.delay_ok = Some((number(n)?, secs.parse().map_err(|_| bad())?));
+            }
+            _ => {
+                return Err(format!(
+                    "unknown fault {name:?}: one of drop-at, error-at, reset-at, \
+                     withhold-ok-at, delay-ok-at, corrupt-byte"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// How the device is built.
+#[derive(Debug, Clone)]
+pub struct DeviceConfig {
+    pub settings: GrblSettings,
+    /// Soft limits: the travel from the origin, mm (`$130`, `$131`); `None` turns them off.
+    pub travel: Option<[f64; 2]>,
+    pub faults: Faults,
+}
+
+/// The controller's state, as its status report names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DeviceState {
+    Idle,
+    Run,
+    /// `Hold:1` while decelerating, `Hold:0` once stopped.
+    Hold(u8),
+    Alarm,
+    Check,
+}
+
+impl DeviceState {
+    fn name(self) -> String {
+        match self {
+            DeviceState::Idle => "Idle".into(),
+            DeviceState::Run => "Run".into(),
+            DeviceState::Hold(n) => format!("Hold:{n}"),
+            DeviceState::Alarm => "Alarm".into(),
+            DeviceState::Check => "Check".into(),
+        }
+    }
+}
+
+/// Counters and the log the tests read.
+#[derive(Debug, Clone, Default)]
+pub struct Record {
+    /// Every G-code line accepted into the planner (`ok`'d or withheld), in order, as received.
+    pub accepted: Vec<String>,
+    /// Bytes lost because the receive buffer was full.
+    pub overflow_bytes: usize,
+    /// Straight blocks the steppers finished.
+    pub blocks_done: usize,
+    /// `error:N` answers sent, with the G-code line count they answered.
+    pub errors: Vec<(usize, u8)>,
+    pub alarms: Vec<u8>,
+    pub resets: usize,
+    /// Seconds (device time) with the laser firing.
+    pub laser_on_seconds: f64,
+    /// Status reports sent.
+    pub reports: usize,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    start: [f64; 3],
+    end: [f64; 3],
+    laser_on: bool,
+    rapid: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Running {
+    segment: Segment,
+    duration: f64,
+    elapsed: f64,
+}
+
+/// The answer a line gets once all its moves are in the planner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Reply {
+    Ok,
+    /// `ok` after this many more seconds.
+    Delayed(f64),
+    Withheld,
+}
+
+/// GRBL's `$$` list in its order, with the generic build's defaults.
+const DEFAULT_SETTINGS: [(u32, f64); 34] = [
+    (0, 10.0),
+    (1, 25.0),
+    (2, 0.0),
+    (3, 0.0),
+    (4, 0.0),
+    (5, 0.0),
+    (6, 0.0),
+    (10, 1.0),
+    (11, 0.010),
+    (12, 0.002),
+    (13, 0.0),
+    (20, 0.0),
+    (21, 0.0),
+    (22, 0.0),
+    (23, 0.0),
+    (24, 25.0),
+    (25, 500.0),
+    (26, 250.0),
+    (27, 1.0),
+    (30, 1000.0),
+    (31, 0.0),
+    (32, 0.0),
+    (100, 250.0),
+    (101, 250.0),
+    (102, 250.0),
+    (110, 500.0),
+    (111, 500.0),
+    (112, 500.0),
+    (120, 10.0),
+    (121, 10.0),
+    (122, 10.0),
+    (130, 200.0),
+    (131, 200.0),
+    (132, 200.0),
+];
+
+/// A simulated GRBL 1.1 controller.
+pub struct Device {
+    config: DeviceConfig,
+    /// `$n` values, in `$$` order.
+    settings: Vec<(u32, f64)>,
+    rx: VecDeque<u8>,
+    rx_capacity: usize,
+    line: Vec<u8>,
+    bytes_received: usize,
+    gcode_lines: usize,
+    parser: MachineState,
+    planner: Planner,
+    /// The segments of the planner's blocks, in the same order.
+    queue: VecDeque<Segment>,
+    running: Option<Running>,
+    /// Actions of the current line still waiting for room in the planner.
+    pending: VecDeque<Action>,
+    reply: Option<Reply>,
+    dwell_left: f64,
+    decel_left: f64,
+    state: DeviceState,
+    position: [f64; 3],
+    /// Feed, rapid and spindle overrides, percent.
+    overrides: [u32; 3],
+    status_requested: bool,
+    reset_requested: bool,
+    link_down: bool,
+    out: Vec<u8>,
+    pub record: Record,
+}
+
+impl Device {
+    pub fn new(config: DeviceConfig) -> Self {
+        let settings = Self::settings_from(&config);
+        let rx_capacity = config.settings.rx_buffer_bytes;
+        let mut d = Device {
+            parser: MachineState::new(config.settings.arc_tolerance_mm),
+            planner: Planner::new(Limits::from_grbl(&config.settings)),
+            config,
+            settings,
+            rx: VecDeque::with_capacity(rx_capacity),
+            rx_capacity,
+            line: Vec::new(),
+            bytes_received: 0,
+            gcode_lines: 0,
+            queue: VecDeque::new(),
+            running: None,
+            pending: VecDeque::new(),
+            reply: None,
+            dwell_left: 0.0,
+            decel_left: 0.0,
+            state: DeviceState::Idle,
+            position: [0.0; 3],
+            overrides: [100; 3],
+            status_requested: false,
+            reset_requested: false,
+            link_down: false,
+            out: Vec::new(),
+            record: Record::default(),
+        };
+        d.say(&format!("\r\n{BANNER}"));
+        d
+    }
+
+    fn settings_from(config: &DeviceConfig) -> Vec<(u32, f64)> {
+        let g = &config.settings;
+        let mut values = DEFAULT_SETTINGS.to_vec();
+        let mut set = |n: u32, v: f64| {
+            if let Some(slot) = values.iter_mut().find(|(k, _)| *k == n) {
+                slot.1 = v;
+            }
+        };
+        set(11, g.junction_deviation_mm);
+        set(12, g.arc_tolerance_mm);
+        set(30, g.spindle_max);
+        set(31, g.spindle_min);
+        set(32, if g.laser_mode { 1.0 } else { 0.0 });
+        for (i, (rate, accel)) in [
+            (g.max_rate_mm_min.x, g.acceleration_mm_s2.x),
+            (g.max_rate_mm_min.y, g.acceleration_mm_s2.y),
+            (g.max_rate_mm_min.z, g.acceleration_mm_s2.z),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            set(110 + i as u32, rate);
+            set(120 + i as u32, accel);
+        }
+        if let Some([w, h]) = config.travel {
+            set(20, 1.0);
+            set(130, w);
+            set(131, h);
+        }
+        values
+    }
+
+    fn setting(&self, n: u32) -> f64 {
+        self.settings
+            .iter()
+            .find(|(k, _)| *k == n)
+            .map_or(0.0, |s| s.1)
+    }
+
+    /// The settings now in force, as the estimator's planner reads them.
+    fn grbl_settings(&self) -> GrblSettings {
+        let mut g = self.config.settings;
+        let axes = |base: u32| crate::machine::Axes {
+            x: self.setting(base),
+            y: self.setting(base + 1),
+            z: self.setting(base + 2),
+        };
+        g.max_rate_mm_min = axes(110);
+        g.acceleration_mm_s2 = axes(120);
+        g.junction_deviation_mm = self.setting(11);
+        g.arc_tolerance_mm = self.setting(12);
+        g.spindle_max = self.setting(30);
+        g.spindle_min = self.setting(31);
+        g.laser_mode = self.setting(32) != 0.0;
+        g
+    }
+
+    fn say(&mut self, line: &str) {
+        self.out.extend_from_slice(line.as_bytes());
+        self.out.extend_from_slice(b"\r\n");
+    }
+
+    /// Bytes the controller has sent since the last call.
+    pub fn take_output(&mut self) -> Vec<u8> {
+        std::mem::take(&mut self.out)
+    }
+
+    pub fn state(&self) -> DeviceState {
+        self.state
+    }
+
+    pub fn position(&self) -> [f64; 3] {
+        self.position
+    }
+
+    /// Whether the link went down (the drop fault): the runner closes the port.
+    pub fn link_down(&self) -> bool {
+        self.link_down
+    }
+
+    /// Whether the axes are moving (a hold still decelerating counts).
+    pub fn moving(&self) -> bool {
+        matches!(self.state, DeviceState::Run | DeviceState::Hold(1))
+    }
+
+    /// Whether the laser fires now: in laser mode only during a feed move that is running; with
+    /// laser mode off the spindle output stays on whenever M3/M4 is set with S > 0.
+    pub fn laser_on(&self) -> bool {
+        if self.setting(32) != 0.0 {
+            self.state == DeviceState::Run && self.running.is_some_and(|r| r.segment.laser_on)
+        } else {
+            self.parser.laser_on()
+        }
+    }
+
+    /// Nothing left to do: no motion, nothing queued, nothing waiting in the buffer.
+    pub fn is_quiet(&self) -> bool {
+        self.running.is_none()
+            && self.planner.is_empty()
+            && self.pending.is_empty()
+            && self.reply.is_none()
+            && self.rx.is_empty()
+            && self.dwell_left <= 0.0
+    }
+
+    /// One byte from the host, as GRBL's serial interrupt takes it.
+    pub fn receive(&mut self, byte: u8) {
+        if self.link_down {
+            return;
+        }
+        match byte {
+            b'?' => self.status_requested = true,
+            b'!' => {
+                if self.state == DeviceState::Run {
+                    let speed = self.running.map_or(0.0, |r| {
+                        distance(r.segment.start, r.segment.end) / r.duration.max(1e-9)
+                    });
+                    let accel = self.config.settings.acceleration_mm_s2.x.max(1e-3);
+                    self.decel_left = speed / accel;
+                    self.state = DeviceState::Hold(1);
+                }
+            }
+            b'~' => {
+                if let DeviceState::Hold(_) = self.state {
+                    self.state = DeviceState::Run;
+                }
+            }
+            0x18 => self.reset_requested = true,
+            0x90 => self.overrides[0] = 100,
+            0x91 => self.overrides[0] = (self.overrides[0] + 10).min(200),
+            0x92 => self.overrides[0] = self.overrides[0].saturating_sub(10).max(10),
+            0x93 => self.overrides[0] = (self.overrides[0] + 1).min(200),
+            0x94 => self.overrides[0] = self.overrides[0].saturating_sub(1).max(10),
+            0x95 => self.overrides[1] = 100,
+            0x96 => self.overrides[1] = 50,
+            0x97 => self.overrides[1] = 25,
+            0x99 => self.overrides[2] = 100,
+            0x9A => self.overrides[2] = (self.overrides[2] + 10).min(200),
+            0x9B => self.overrides[2] = self.overrides[2].saturating_sub(10).max(10),
+            0x9C => self.overrides[2] = (self.overrides[2] + 1).min(200),
+            0x9D => self.overrides[2] = self.overrides[2].saturating_sub(1).max(10),
+            // Safety door, jog cancel, spindle stop and coolant toggles: accepted, not modelled.
+            0x84 | 0x85 | 0x9E | 0xA0 | 0xA1 => {}
+            _ => {
+                self.bytes_received += 1;
+                let byte = if self.config.faults.corrupt_byte == Some(self.bytes_received) {
+                    byte ^ 0x04
+                } else {
+                    byte
+                };
+                if self.rx.len() < self.rx_capacity {
+                    self.rx.push_back(byte);
+                } else {
+                    self.record.overflow_bytes += 1;
+                }
+            }
+        }
+    }
+
+    /// Lets `dt` seconds of device time pass: realtime requests, motion, then as many lines as
+    /// the planner takes.
+    pub fn step(&mut self, dt: f64) {
+        if self.reset_requested {
+            self.reset_requested = false;
+            self.soft_reset();
+        }
+        if self.status_requested {
+            self.status_requested = false;
+            self.report_status();
+        }
+        self.advance_motion(dt);
+        if let Some(Reply::Delayed(left)) = &mut self.reply {
+            *left -= dt;
+        }
+        while self.feed_planner() {
+            if self.link_down {
+                break;
+            }
+            match self.next_line() {
+                Some(line) => self.execute_line(&line),
+                None => break,
+            }
+        }
+    }
+
+    fn advance_motion(&mut self, dt: f64) {
+        let mut t = dt;
+        match self.state {
+            DeviceState::Hold(1) => {
+                self.decel_left -= t;
+                if self.decel_left <= 0.0 {
+                    self.state = DeviceState::Hold(0);
+                }
+                return;
+            }
+            DeviceState::Hold(_) | DeviceState::Alarm => return,
+            _ => {}
+        }
+        if self.dwell_left > 0.0 {
+            let d = self.dwell_left.min(t);
+            self.dwell_left -= d;
+            t -= d;
+        }
+        while t > 0.0 {
+            if self.running.is_none() {
+                let Some(duration) = self.planner.execute_head() else {
+                    break;
+                };
+                let segment = self
+                    .queue
+                    .pop_front()
+                    .expect("a segment for every planner block");
+                self.running = Some(Running {
+                    segment,
+                    duration,
+                    elapsed: 0.0,
+                });
+                if self.state == DeviceState::Idle {
+                    self.state = DeviceState::Run;
+                }
+            }
+            let laser = self.laser_on();
+            let r = self.running.as_mut().expect("running block");
+            let rate = f64::from(if r.segment.rapid {
+                self.overrides[1]
+            } else {
+                self.overrides[0]
+            }) / 100.0;
+            let need = (r.duration - r.elapsed) / rate;
+            let used = need.min(t);
+            r.elapsed += used * rate;
+            t -= used;
+            let f = if r.duration > 0.0 {
+                (r.elapsed / r.duration).min(1.0)
+            } else {
+                1.0
+            };
+            let (a, b) = (r.segment.start, r.segment.end);
+            self.position = [0, 1, 2].map(|i| a[i] + (b[i] - a[i]) * f);
+            if laser {
+                self.record.laser_on_seconds += used;
+            }
+            if used >= need {
+                self.position = b;
+                self.running = None;
+                self.record.blocks_done += 1;
+            }
+        }
+        if self.running.is_none() && self.planner.is_empty() && self.state == DeviceState::Run {
+            self.state = DeviceState::Idle;
+        }
+    }
+
+    /// Moves the current line's actions into the planner while it has room; sends the line's
+    /// reply once they are all in. Returns whether the parser is free for the next line.
+    fn feed_planner(&mut self) -> bool {
+        while let Some(action) = self.pending.front() {
+            match action {
+                Action::Move(m) => {
+                    if self.planner.len() + usize::from(self.running.is_some()) >= PLANNER_BLOCKS
+                    {
+                        return false;
+                    }
+                    let m = *m;
+                    self.pending.pop_front();
+                    if !self.plan(m) {
+                        return true;
+                    }
+                }
+                Action::Sync { dwell_seconds } => {
+                    // GRBL's protocol_buffer_synchronize: wait for the planner to empty.
+                    if self.running.is_some() || !self.planner.is_empty() || self.dwell_left > 0.0
+                    {
+                        return false;
+                    }
+                    self.dwell_left = *dwell_seconds;
+                    self.pending.pop_front();
+                }
+            }
+        }
+        match self.reply {
+            Some(Reply::Ok) => {
+                self.reply = None;
+                self.say("ok");
+                true
+            }
+            Some(Reply::Delayed(left)) if left <= 0.0 => {
+                self.reply = None;
+                self.say("ok");
+                true
+            }
+            Some(Reply::Delayed(_)) => false,
+            Some(Reply::Withheld) => {
+                self.reply = None;
+                true
+            }
+            None => true,
+        }
+    }
+
+    /// Queues one straight move, checking soft limits first. Returns false when the move
+    /// raised an alarm instead.
+    fn plan(&mut self, m: Move) -> bool {
+        if Planner::is_negligible(&m) {
+            return true;
+        }
+        let start = self
+            .queue
+            .back()
+            .map(|s| s.end)
+            .or(self.running.map(|r| r.segment.end))
+            .unwrap_or(self.position);
+        let end = [0, 1, 2].map(|i| start[i] + m.delta[i]);
+        if let Some([w, h]) = self.config.travel {
+            let inside = |p: [f64; 3]| {
+                (-1e-6..=w + 1e-6).contains(&p[0]) && (-1e-6..=h + 1e-6).contains(&p[1])
+            };
+            if !inside(end) {
+                self.alarm(2, "Reset to continue");
+                return false;
+            }
+        }
+        if self.state == DeviceState::Check {
+            return true;
+        }
+        self.planner.push(m);
+        self.queue.push_back(Segment {
+            start,
+            end,
+            laser_on: m.laser_on,
+            rapid: m.feed.is_none(),
+        });
+        true
+    }
+
+    /// Stops everything at once and locks the controller (limits, reset in motion).
+    fn alarm(&mut self, code: u8, message: &str) {
+        self.say(&format!("ALARM:{code}"));
+        self.record.alarms.push(code);
+        self.flush_motion();
+        self.state = DeviceState::Alarm;
+        self.say(&format!("[MSG:{message}]"));
+    }
+
+    fn flush_motion(&mut self) {
+        self.planner = Planner::new(Limits::from_grbl(&self.grbl_settings()));
+        self.queue.clear();
+        self.running = None;
+        self.pending.clear();
+        self.reply = None;
+        self.dwell_left = 0.0;
+        self.parser = MachineState::new(self.setting(12));
+        self.parser.position = self.position;
+    }
+
+    /// 0x18: motion stops, buffers empty, the laser goes off; `ALARM:3` if it was moving.
+    fn soft_reset(&mut self) {
+        let locked = self.moving() || self.state == DeviceState::Alarm;
+        if self.moving() {
+            self.say("ALARM:3");
+            self.record.alarms.push(3);
+        }
+        self.flush_motion();
+        self.rx.clear();
+        self.line.clear();
+        self.overrides = [100; 3];
+        self.record.resets += 1;
+        self.say(&format!("\r\n{BANNER}"));
+        if locked {
+            self.state = DeviceState::Alarm;
+            self.say("[MSG:'$H'|'$X' to unlock]");
+        } else {
+            self.state = DeviceState::Idle;
+        }
+    }
+
+    fn report_status(&mut self) {
+        self.record.reports += 1;
+        let [x, y, z] = self.position;
+        let blocks = PLANNER_BLOCKS - self.planner.len() - usize::from(self.running.is_some());
+        let feed = self.running.map_or(0.0, |r| {
+            60.0 * distance(r.segment.start, r.segment.end) / r.duration.max(1e-9)
+        });
+        let power = if self.laser_on() { self.parser.power } else { 0.0 };
+        let mut s = format!(
+            "<{}|MPos:{:.3},{:.3},{:.3}|Bf:{},{}|FS:{:.0},{:.0}",
+            self.state.name(),
+            x,
+            y,
+            z,
+            blocks,
+            self.rx_capacity - self.rx.len(),
+            feed,
+            power
+        );
+        if self.record.reports % 10 == 1 {
+            let [f, r, sp] = self.overrides;
+            s.push_str(&format!("|Ov:{f},{r},{sp}"));
+        }
+        s.push('>');
+        self.say(&s);
+    }
+
+    /// The next complete line from the receive buffer, if one has arrived.
+    fn next_line(&mut self) -> Option<String> {
+        while let Some(b) = self.rx.pop_front() {
+            match b {
+                b'\n' | b'\r' => {
+                    let text = String::from_utf8_lossy(&self.line).into_owned();
+                    self.line.clear();
+                    return Some(text);
+                }
+                _ => self.line.push(b),
+            }
+        }
+        None
+    }
+
+    fn error(&mut self, code: u8) {
+        self.record.errors.push((self.gcode_lines, code));
+        self.say(&format!("error:{code}"));
+    }
+
+    fn execute_line(&mut self, text: &str) {
+        let parsed = parse_line(text);
+        if let Ok(Line::System(cmd)) = &parsed {
+            return self.system(cmd);
+        }
+        if let Ok(Line::Empty) = &parsed {
+            return self.say("ok");
+        }
+        self.gcode_lines += 1;
+        let n = self.gcode_lines;
+        let faults = &self.config.faults;
+        if faults.drop_at_line == Some(n) {
+            self.link_down = true;
+            self.rx.clear();
+            return;
+        }
+        if faults.reset_at_line == Some(n) {
+            self.soft_reset();
+            return;
+        }
+        if let Some((_, code)) = faults.error_at_line.filter(|(at, _)| *at == n) {
+            return self.error(code);
+        }
+        let reply = if faults.withhold_ok_at_line == Some(n) {
+            Reply::Withheld
+        } else if let Some((_, secs)) = faults.delay_ok.filter(|(at, _)| *at == n) {
+            Reply::Delayed(secs)
+        } else {
+            Reply::Ok
+        };
+        if self.state == DeviceState::Alarm {
+            return self.error(9);
+        }
+        let block = match parsed {
+            Ok(Line::Block(b)) => b,
+            Err(e) => return self.error(e.code),
+            Ok(_) => unreachable!("system and empty lines returned above"),
+        };
+        let mut actions = Vec::new();
+        // GRBL checks a whole block before changing any state: work on a copy.
+        let mut parser = self.parser.clone();
+        if let Err(e) = parser.apply(&block, &mut actions) {
+            return self.error(e.code);
+        }
+        self.parser = parser;
+        self.record.accepted.push(text.trim().to_string());
+        self.pending.extend(actions);
+        self.reply = Some(reply);
+    }
+
+    /// `$` commands.
+    fn system(&mut self, cmd: &str) {
+        let idle = matches!(
+            self.state,
+            DeviceState::Idle | DeviceState::Alarm | DeviceState::Check
+        ) && self.is_motionless();
+        match cmd {
+            "" => {
+                self.say("[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $SLP $C $X $H ~ ! ? ctrl-x]");
+            }
+            "$" => {
+                if !idle {
+                    return self.error(8);
+                }
+                let lines: Vec<String> = self
+                    .settings
+                    .iter()
+                    .map(|(k, v)| format!("${k}={}", setting_text(*k, *v)))
+                    .collect();
+                lines.iter().for_each(|l| self.say(l));
+            }
+            "X" | "x" => {
+                if self.state == DeviceState::Alarm {
+                    self.state = DeviceState::Idle;
+                    self.say("[MSG:Caution: Unlocked]");
+                }
+            }
+            "H" | "h" => {
+                if self.setting(22) == 0.0 {
+                    return self.error(5);
+                }
+                self.position = [0.0; 3];
+                self.parser.position = self.position;
+                self.state = DeviceState::Idle;
+            }
+            "C" | "c" => {
+                if self.state == DeviceState::Check {
+                    self.say("[MSG:Disabled]");
+                    self.say("ok");
+                    self.state = DeviceState::Idle;
+                    self.soft_reset();
+                    return;
+                }
+                if !idle || self.state == DeviceState::Alarm {
+                    return self.error(8);
+                }
+                self.state = DeviceState::Check;
+                self.say("[MSG:Enabled]");
+            }
+            "I" | "i" => {
+                self.say("[VER:1.1h.20190830:]");
+                self.say(&format!("[OPT:V,{},{}]", PLANNER_BLOCKS, self.rx_capacity));
+            }
+            "G" | "g" => {
+                let m = match self.parser.spindle {
+                    crate::gcode::interpret::Spindle::Off => "M5",
+                    crate::gcode::interpret::Spindle::Clockwise => "M3",
+                    crate::gcode::interpret::Spindle::CounterClockwise => "M4",
+                };
+                let s = format!(
+                    "[GC:G0 G54 G17 G21 G90 G94 {m} M9 T0 F0 S{}]",
+                    fixed3(self.parser.power)
+                );
+                self.say(&s);
+            }
+            "#" => {
+                for wcs in ["G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30", "G92"] {
+                    self.say(&format!("[{wcs}:0.000,0.000,0.000]"));
+                }
+                self.say("[TLO:0.000]");
+                self.say("[PRB:0.000,0.000,0.000:0]");
+            }
+            "N" | "n" => {
+                self.say("$N0=");
+                self.say("$N1=");
+            }
+            _ => {
+                let Some((key, value)) = cmd.split_once('=') else {
+                    return self.error(3);
+                };
+                if !idle {
+                    return self.error(8);
+                }
+                let (Ok(key), Ok(value)) = (key.trim().parse::<u32>(), value.trim().parse::<f64>())
+                else {
+                    return self.error(3);
+                };
+                if value < 0.0 {
+                    return self.error(4);
+                }
+                match self.settings.iter_mut().find(|(k, _)| *k == key) {
+                    Some(slot) => slot.1 = value,
+                    None => return self.error(3),
+                }
+                self.planner = Planner::new(Limits::from_grbl(&self.grbl_settings()));
+            }
+        }
+        self.say("ok");
+    }
+
+    fn is_motionless(&self) -> bool {
+        self.running.is_none() && self.planner.is_empty() && self.pending.is_empty()
+    }
+}
+
+/// Integer settings print without decimals, as GRBL does.
+fn setting_text(key: u32, v: f64) -> String {
+    if key < 100 && !matches!(key, 11 | 12 | 24 | 25 | 27 | 130..=132) {
+        format!("{}", v.round() as i64)
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}

@@ -1,0 +1,299 @@
+//! A G-code job ready to stream: every line checked as GRBL would check it before the first
+//! byte goes out, compacted (no spaces or comments), with what the driver needs to know about
+//! each line while it runs: the estimator's finishing time (for the ETA), its path (to tell,
+//! from the machine's position after a stop, which line it was on), and how to resume.
+
+use std::path::Path;
+
+use glam::DVec3;
+
+use crate::estimate;
+use crate::gcode::interpret::{Action, MachineState, Spindle};
+use crate::gcode::parse::{Line, LineError, compact, parse_line};
+use crate::gcode::planner::{PLANNER_BLOCKS, Planner};
+use crate::machine::{Bed, GrblSettings};
+
+/// A job line that GRBL would reject, or a job that leaves the bed.
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    #[error("{file}: line {line}, {error}")]
+    Line {
+        file: String,
+        line: usize,
+        error: LineError,
+    },
+    #[error(
+        "{file}: line {line}: `${command}` is a system command; sld streams G-code only \
+         (send settings, homing and unlocking outside the job)"
+    )]
+    System {
+        file: String,
+        line: usize,
+        command: String,
+    },
+    #[error("{file}: the job leaves the {width} x {height} mm bed: {detail}")]
+    OffBed {
+        file: String,
+        width: f64,
+        height: f64,
+        detail: String,
+    },
+    #[error("{file}: no G-code to send")]
+    Empty { file: String },
+}
+
+/// One line as it will be sent.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobLine {
+    pub text: String,
+    /// 1-based line in the source file (0 for lines sld added).
+    pub source: usize,
+    /// Estimated machine time at which this line's work is done, seconds from the job's start.
+    pub done_at: f64,
+    /// Where the tool is before this line, then after each of its planner blocks.
+    pub path: Vec<[f64; 3]>,
+}
+
+impl JobLine {
+    /// Planner blocks this line makes.
+    pub fn blocks(&self) -> usize {
+        self.path.len().saturating_sub(1)
+    }
+}
+
+/// A checked job.
+#[derive(Debug, Clone)]
+pub struct Job {
+    /// The file (or drawing) it came from, for messages.
+    pub name: String,
+    pub lines: Vec<JobLine>,
+    pub total_seconds: f64,
+    /// Whether any line turns the spindle or laser on (M3/M4).
+    pub uses_laser: bool,
+}
+
+impl Job {
+    /// Checks and prepares `text`. With `bed`, every move must stay on it (machine
+    /// coordinates from the origin, as sld's exporter writes them). A job that leaves the
+    /// spindle or laser on gets a final `M5`.
+    pub fn from_gcode(
+        text: &str,
+        file: &Path,
+        settings: &GrblSettings,
+        bed: Option<&Bed>,
+    ) -> Result<Job, JobError> {
+        let name = file.display().to_string();
+        let mut sent = Vec::new();
+        let mut state = MachineState::new(settings.arc_tolerance_mm);
+        let mut actions = Vec::new();
+        let mut uses_laser = false;
+        let line_error = |line: usize, error: LineError| JobError::Line {
+            file: name.clone(),
+            line,
+            error,
+        };
+        for (i, raw) in text.lines().enumerate() {
+            let block = match parse_line(raw).map_err(|e| line_error(i + 1, e))? {
+                Line::Empty => continue,
+                Line::System(command) => {
+                    return Err(JobError::System {
+                        file: name.clone(),
+                        line: i + 1,
+                        command,
+                    });
+                }
+                Line::Block(b) => b,
+            };
+            let start = state.position;
+            actions.clear();
+            state
+                .apply(&block, &mut actions)
+                .map_err(|e| line_error(i + 1, e))?;
+            uses_laser |= state.spindle != Spindle::Off;
+            sent.push(JobLine {
+                text: compact(raw).map_err(|e| line_error(i + 1, e))?,
+                source: i + 1,
+                done_at: 0.0,
+                path: path_of(start, &actions),
+            });
+        }
+        if sent.is_empty() {
+            return Err(JobError::Empty { file: name });
+        }
+        if state.spindle != Spindle::Off {
+            let start = state.position;
+            sent.push(JobLine {
+                text: "M5".into(),
+                source: 0,
+                done_at: 0.0,
+                path: vec![start],
+            });
+        }
+        if let (Some(bed), Some((lo, hi))) = (bed, state.bounds) {
+            check_bed(&name, bed, lo, hi)?;
+        }
+        let mut job = Job {
+            name,
+            lines: sent,
+            total_seconds: 0.0,
+            uses_laser,
+        };
+        job.time(settings);
+        Ok(job)
+    }
+
+    /// Fills in the estimator's finishing times.
+    fn time(&mut self, settings: &GrblSettings) {
+        let text = self.text();
+        // Every line was checked above: the estimator cannot fail on it.
+        if let Ok((e, done)) = estimate::timeline(&text, settings, Some(settings.baud)) {
+            self.total_seconds = e.total_seconds;
+            for (l, t) in self.lines.iter_mut().zip(done) {
+                l.done_at = t;
+            }
+        }
+    }
+
+    /// The lines as sent, one per line.
+    pub fn text(&self) -> String {
+        let mut s = String::new();
+        for l in &self.lines {
+            s.push_str(&l.text);
+            s.push('\n');
+        }
+        s
+    }
+
+    /// The job from line `index` (0-based) on, after a preamble that restores the modal state
+    /// the earlier lines left (units, distance mode, feed, laser mode and power) and moves to
+    /// where line `index` starts with the laser off.
+    pub fn resume_from(&self, index: usize, settings: &GrblSettings) -> Job {
+        let mut state = MachineState::new(settings.arc_tolerance_mm);
+        let mut actions = Vec::new();
+        for l in &self.lines[..index.min(self.lines.len())] {
+            if let Ok(Line::Block(b)) = parse_line(&l.text) {
+                actions.clear();
+                // These lines were all checked when the job was built.
+                let _ = state.apply(&b, &mut actions);
+            }
+        }
+        let mut lines: Vec<JobLine> = state
+            .resume_preamble()
+            .into_iter()
+            .map(|text| JobLine {
+                text,
+                source: 0,
+                done_at: 0.0,
+                path: Vec::new(),
+            })
+            .collect();
+        lines.extend(self.lines[index.min(self.lines.len())..].iter().cloned());
+        let mut job = Job {
+            name: self.name.clone(),
+            lines,
+            total_seconds: 0.0,
+            uses_laser: self.uses_laser,
+        };
+        job.time(settings);
+        job
+    }
+
+    /// The first line not known to have run, when `acked` lines were acknowledged and the
+    /// machine stopped at `position` (work coordinates). GRBL acknowledges a line when it is
+    /// queued, so the lines still in its planner (at most 15 blocks) may not have run; the
+    /// machine's position tells which of them it was on. Without a position, every line that
+    /// could still have been queued counts as not run.
+    pub fn first_not_run(&self, acked: usize, position: Option<[f64; 3]>) -> usize {
+        let acked = acked.min(self.lines.len());
+        // Walk back over the lines the planner could still hold.
+        let mut window = acked;
+        let mut blocks = 0;
+        while window > 0 && blocks <= PLANNER_BLOCKS {
+            window -= 1;
+            blocks += self.lines[window].blocks();
+        }
+        let Some(p) = position else {
+            return window;
+        };
+        const ON_PATH_MM: f64 = 0.01;
+        for i in window..acked {
+            let path = &self.lines[i].path;
+            if path.len() < 2 {
+                continue;
+            }
+            let on_path = path
+                .windows(2)
+                .any(|w| distance_to_segment(p, w[0], w[1]) <= ON_PATH_MM);
+            let at_end = distance(p, *path.last().expect("path")) <= ON_PATH_MM;
+            if on_path && !at_end {
+                return i;
+            }
+        }
+        // Not on any queued line's path: at the end of one of them (or of all). Resume after
+        // the last queued line that ends here.
+        (window..acked)
+            .rev()
+            .find(|&i| {
+                self.lines[i]
+                    .path
+                    .last()
+                    .is_some_and(|e| distance(p, *e) <= ON_PATH_MM)
+            })
+            .map_or(window, |i| i + 1)
+    }
+}
+
+fn path_of(start: [f64; 3], actions: &[Action]) -> Vec<[f64; 3]> {
+    let mut path = vec![start];
+    let mut at = start;
+    for a in actions {
+        if let Action::Move(m) = a {
+            if Planner::is_negligible(m) {
+                continue;
+            }
+            at = [0, 1, 2].map(|i| at[i] + m.delta[i]);
+            path.push(at);
+        }
+    }
+    path
+}
+
+fn check_bed(name: &str, bed: &Bed, lo: [f64; 3], hi: [f64; 3]) -> Result<(), JobError> {
+    let (w, h) = (bed.width_mm, bed.height_mm);
+    let mut over = Vec::new();
+    let tol = 1e-6;
+    if lo[0] < -tol {
+        over.push(format!("{:.3} mm left of X0", -lo[0]));
+    }
+    if lo[1] < -tol {
+        over.push(format!("{:.3} mm below Y0", -lo[1]));
+    }
+    if hi[0] > w + tol {
+        over.push(format!("{:.3} mm past X{w}", hi[0] - w));
+    }
+    if hi[1] > h + tol {
+        over.push(format!("{:.3} mm past Y{h}", hi[1] - h));
+    }
+    if over.is_empty() {
+        Ok(())
+    } else {
+        Err(JobError::OffBed {
+            file: name.to_string(),
+            width: w,
+            height: h,
+            detail: over.join(", "),
+        })
+    }
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    DVec3::from_array(a).distance(DVec3::from_array(b))
+}
+
+/// 3-D twin of [`crate::geom::distance_to_segment`] (passes with a Z step-down retrace XY).
+fn distance_to_segment(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let (p, a, b) = (DVec3::from(p), DVec3::from(a), DVec3::from(b));
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-24)).clamp(0.0, 1.0);
+    p.distance(a + t * ab)
+}
