@@ -19,7 +19,10 @@ fn help_lists_only_working_commands() {
     let out = sld(&["--help"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for cmd in ["generate", "preview", "export", "estimate", "machines"] {
+    for cmd in [
+        "generate", "preview", "export", "estimate", "machines", "engrave", "stream", "ports",
+        "sim",
+    ] {
         assert!(text.contains(cmd), "{cmd} missing from --help");
     }
     // Usage errors exit with 2.

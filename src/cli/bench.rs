@@ -27,6 +27,16 @@ pub enum Bench {
         #[arg(required = true)]
         drawings: Vec<PathBuf>,
     },
+    /// Streaming throughput through the simulated controller at a throttled baud rate:
+    /// character counting and send-response against the link's line-rate bound.
+    Stream {
+        /// Lines of G-code.
+        #[arg(long, default_value_t = 5_000)]
+        lines: usize,
+        /// Link speed the simulator delivers bytes at.
+        #[arg(long, default_value_t = 115_200)]
+        baud: u32,
+    },
     /// Tour length on random uniform instances, against LKH (PyPI `elkai`) when installed.
     Tour {
         /// Instance sizes.
@@ -47,6 +57,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         Bench::Tour { sizes } => bench_tour(&sizes),
         Bench::Fit { drawings } => bench_fit(&drawings),
         Bench::Estimate { lines } => bench_estimate(lines),
+        Bench::Stream { lines, baud } => bench_stream(lines, baud),
     }
 }
 
@@ -103,6 +114,75 @@ fn synthetic_job(lines: usize) -> String {
     }
     g.push_str("M5\n");
     g
+}
+
+fn bench_stream(lines: usize, baud: u32) -> anyhow::Result<()> {
+    use sld::grbl::stream::{Driver, Protocol, StreamOptions};
+    use tokio_serial::SerialPortBuilderExt;
+    let profile = sld::machine::Profile::load("ortur-lm2-pro")?;
+    let settings = profile.grbl.expect("laser profile");
+    let text = synthetic_job(lines);
+    let job = sld::grbl::job::Job::from_gcode(
+        &text,
+        std::path::Path::new("synthetic.gcode"),
+        &settings,
+        profile.bed.as_ref(),
+    )?;
+    let bytes: usize = job.lines.iter().map(|l| l.text.len() + 1).sum();
+    let mean = bytes as f64 / job.lines.len() as f64;
+    let bound = f64::from(baud) / 10.0 / mean;
+    println!(
+        "{} lines, {bytes} bytes ({mean:.1} bytes a line); {baud} baud carries {:.0} bytes/s, \
+         so at most {bound:.0} lines/s",
+        job.lines.len(),
+        f64::from(baud) / 10.0
+    );
+    println!("| protocol | wall time (s) | lines/s | of the bound | bytes lost |");
+    println!("|---|---|---|---|---|");
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    for (name, protocol) in [
+        (
+            "character counting (128 B)",
+            Protocol::CharacterCounting {
+                rx_buffer: settings.rx_buffer_bytes,
+            },
+        ),
+        ("send-response", Protocol::SendResponse),
+    ] {
+        // Motion takes no time: only the link limits the rate.
+        let sim = sld::grbl::sim::Sim::start(sld::grbl::sim::SimOptions {
+            device: sld::grbl::device::DeviceConfig {
+                settings,
+                travel: None,
+                locked: false,
+                faults: Default::default(),
+            },
+            time_scale: 1e6,
+            baud: Some(baud),
+        })?;
+        let secs = runtime.block_on(async {
+            let port = tokio_serial::new(sim.path(), baud).open_native_async()?;
+            let mut link = sld::grbl::link::Link::new(port, std::time::Duration::from_secs(5));
+            let options = StreamOptions {
+                protocol,
+                ..StreamOptions::default()
+            };
+            let mut driver = Driver::new(&mut link, options, Default::default());
+            driver.connect(&settings, true, &mut |_| {}).await?;
+            let started = Instant::now();
+            driver.run(&job, &mut |_| {}).await?;
+            anyhow::Ok(started.elapsed().as_secs_f64())
+        })?;
+        let rate = job.lines.len() as f64 / secs;
+        println!(
+            "| {name} | {secs:.2} | {rate:.0} | {:.1} % | {} |",
+            100.0 * rate / bound,
+            sim.device().record.overflow_bytes
+        );
+    }
+    Ok(())
 }
 
 fn bench_estimate(lines: usize) -> anyhow::Result<()> {

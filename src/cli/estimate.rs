@@ -82,15 +82,9 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Minutes and seconds, as a person reads a job time.
+/// Hours, minutes and seconds, as a person reads a job time, and the exact seconds.
 fn clock(seconds: f64) -> String {
-    let s = seconds.round() as u64;
-    format!(
-        "{}:{:02}:{:02} ({seconds:.1} s)",
-        s / 3600,
-        s / 60 % 60,
-        s % 60
-    )
+    format!("{} ({seconds:.1} s)", super::hms(seconds))
 }
 
 pub fn print_table(e: &Estimate) {

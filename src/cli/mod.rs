@@ -6,7 +6,10 @@ mod export;
 mod generate;
 mod laser;
 mod machines;
+mod ports;
 mod preview;
+mod sim;
+mod stream;
 mod wire;
 
 use std::process::ExitCode;
@@ -36,8 +39,22 @@ enum Command {
     Estimate(estimate::Args),
     /// List the built-in machine profiles.
     Machines(machines::Args),
+    /// Stream a drawing to a GRBL laser (`--dry-run`: the time estimate only).
+    Engrave(stream::EngraveCommand),
+    /// Stream any G-code file to a GRBL machine, with the same checks and safety stops.
+    Stream(stream::StreamCommand),
+    /// List serial ports.
+    Ports(ports::Args),
+    /// Start the virtual GRBL controller on a pseudo-terminal and print its path.
+    Sim(sim::Args),
     /// Measure speed and quality (the figures in BENCHMARKS.md).
     Bench(bench::Args),
+}
+
+/// `h:mm:ss`, as a person reads a job time.
+pub fn hms(seconds: f64) -> String {
+    let s = seconds.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
 /// Settings every subcommand may read.
@@ -54,6 +71,10 @@ pub fn main() -> ExitCode {
         Command::Export(args) => export::run(&ctx, args),
         Command::Estimate(args) => estimate::run(&ctx, args),
         Command::Machines(args) => machines::run(&ctx, args),
+        Command::Engrave(args) => stream::run_engrave(&ctx, args),
+        Command::Stream(args) => stream::run_stream(&ctx, args),
+        Command::Ports(args) => ports::run(&ctx, args),
+        Command::Sim(args) => sim::run(&ctx, args),
         Command::Bench(args) => bench::run(&ctx, args),
     };
     match result {

@@ -79,6 +79,8 @@ pub struct DeviceConfig {
     pub settings: GrblSettings,
     /// Soft limits: the travel from the origin, mm (`$130`, `$131`); `None` turns them off.
     pub travel: Option<[f64; 2]>,
+    /// Power up alarm-locked, as GRBL with homing enabled (`$22=1`) does.
+    pub locked: bool,
     pub faults: Faults,
 }
 
@@ -120,6 +122,8 @@ pub struct Record {
     pub resets: usize,
     /// Seconds (device time) with the laser firing.
     pub laser_on_seconds: f64,
+    /// Seconds (device time) the axes spent moving: the job's machine time.
+    pub motion_seconds: f64,
     /// Status reports sent.
     pub reports: usize,
 }
@@ -208,6 +212,8 @@ pub struct Device {
     decel_left: f64,
     state: DeviceState,
     position: [f64; 3],
+    /// Where the last planned move ends (the position once the planner has run dry).
+    planned: [f64; 3],
     /// Feed, rapid and spindle overrides, percent.
     overrides: [u32; 3],
     status_requested: bool,
@@ -239,6 +245,7 @@ impl Device {
             decel_left: 0.0,
             state: DeviceState::Idle,
             position: [0.0; 3],
+            planned: [0.0; 3],
             overrides: [100; 3],
             status_requested: false,
             reset_requested: false,
@@ -247,6 +254,10 @@ impl Device {
             record: Record::default(),
         };
         d.say(&format!("\r\n{BANNER}"));
+        if d.config.locked {
+            d.state = DeviceState::Alarm;
+            d.say("[MSG:'$H'|'$X' to unlock]");
+        }
         d
     }
 
@@ -273,6 +284,9 @@ impl Device {
         {
             set(110 + i as u32, rate);
             set(120 + i as u32, accel);
+        }
+        if config.locked {
+            set(22, 1.0);
         }
         if let Some([w, h]) = config.travel {
             set(20, 1.0);
@@ -489,6 +503,7 @@ impl Device {
             };
             let (a, b) = (r.segment.start, r.segment.end);
             self.position = [0, 1, 2].map(|i| a[i] + (b[i] - a[i]) * f);
+            self.record.motion_seconds += used;
             if laser {
                 self.record.laser_on_seconds += used;
             }
@@ -509,8 +524,7 @@ impl Device {
         while let Some(action) = self.pending.front() {
             match action {
                 Action::Move(m) => {
-                    if self.planner.len() + usize::from(self.running.is_some()) >= PLANNER_BLOCKS
-                    {
+                    if self.planner.len() + usize::from(self.running.is_some()) >= PLANNER_BLOCKS {
                         return false;
                     }
                     let m = *m;
@@ -521,8 +535,7 @@ impl Device {
                 }
                 Action::Sync { dwell_seconds } => {
                     // GRBL's protocol_buffer_synchronize: wait for the planner to empty.
-                    if self.running.is_some() || !self.planner.is_empty() || self.dwell_left > 0.0
-                    {
+                    if self.running.is_some() || !self.planner.is_empty() || self.dwell_left > 0.0 {
                         return false;
                     }
                     self.dwell_left = *dwell_seconds;
@@ -556,12 +569,7 @@ impl Device {
         if Planner::is_negligible(&m) {
             return true;
         }
-        let start = self
-            .queue
-            .back()
-            .map(|s| s.end)
-            .or(self.running.map(|r| r.segment.end))
-            .unwrap_or(self.position);
+        let start = self.planned;
         let end = [0, 1, 2].map(|i| start[i] + m.delta[i]);
         if let Some([w, h]) = self.config.travel {
             let inside = |p: [f64; 3]| {
@@ -572,6 +580,8 @@ impl Device {
                 return false;
             }
         }
+        self.planned = end;
+        // Check mode blocks the planner; soft limits still apply (as in GRBL's mc_line).
         if self.state == DeviceState::Check {
             return true;
         }
@@ -603,6 +613,7 @@ impl Device {
         self.dwell_left = 0.0;
         self.parser = MachineState::new(self.setting(12));
         self.parser.position = self.position;
+        self.planned = self.position;
     }
 
     /// 0x18: motion stops, buffers empty, the laser goes off; `ALARM:3` if it was moving.
@@ -633,7 +644,11 @@ impl Device {
         let feed = self.running.map_or(0.0, |r| {
             60.0 * distance(r.segment.start, r.segment.end) / r.duration.max(1e-9)
         });
-        let power = if self.laser_on() { self.parser.power } else { 0.0 };
+        let power = if self.laser_on() {
+            self.parser.power
+        } else {
+            0.0
+        };
         let mut s = format!(
             "<{}|MPos:{:.3},{:.3},{:.3}|Bf:{},{}|FS:{:.0},{:.0}",
             self.state.name(),
@@ -756,6 +771,7 @@ impl Device {
                 }
                 self.position = [0.0; 3];
                 self.parser.position = self.position;
+                self.planned = self.position;
                 self.state = DeviceState::Idle;
             }
             "C" | "c" => {
@@ -789,7 +805,9 @@ impl Device {
                 self.say(&s);
             }
             "#" => {
-                for wcs in ["G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30", "G92"] {
+                for wcs in [
+                    "G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30", "G92",
+                ] {
                     self.say(&format!("[{wcs}:0.000,0.000,0.000]"));
                 }
                 self.say("[TLO:0.000]");
@@ -839,4 +857,179 @@ fn setting_text(key: u32, v: f64) -> String {
 
 fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grbl::protocol::{Response, State, parse_response};
+
+    fn device_with(faults: Faults) -> Device {
+        let p = crate::machine::Profile::load("ortur-lm2-pro").unwrap();
+        let mut d = Device::new(DeviceConfig {
+            settings: p.grbl.unwrap(),
+            travel: p.bed.map(|b| [b.width_mm, b.height_mm]),
+            locked: false,
+            faults,
+        });
+        d.take_output();
+        d
+    }
+
+    fn device() -> Device {
+        device_with(Faults::default())
+    }
+
+    fn send(d: &mut Device, text: &str) -> String {
+        text.bytes().for_each(|b| d.receive(b));
+        d.step(0.0);
+        String::from_utf8(d.take_output()).unwrap()
+    }
+
+    fn status(d: &mut Device) -> crate::grbl::protocol::Status {
+        let out = send(d, "?");
+        match parse_response(out.trim_end()) {
+            Response::Status(s) => s,
+            other => panic!("not a status report: {out:?} → {other:?}"),
+        }
+    }
+
+    #[test]
+    fn check_mode_toggles() {
+        let mut d = device();
+        assert_eq!(send(&mut d, "$C\n"), "[MSG:Enabled]\r\nok\r\n");
+        assert_eq!(send(&mut d, "G1 X10 F100\n"), "ok\r\n");
+        let out = send(&mut d, "$C\n");
+        assert!(out.starts_with("[MSG:Disabled]\r\nok\r\n"), "{out:?}");
+        assert!(out.contains(BANNER));
+        assert_eq!(d.record.blocks_done, 0);
+    }
+
+    #[test]
+    fn a_full_planner_holds_back_the_ok() {
+        let mut d = device();
+        let mut oks = 0;
+        for i in 0..20 {
+            let out = send(&mut d, &format!("G1 X{} F600\n", 10 + i * 10));
+            oks += out.matches("ok").count();
+        }
+        // 15 blocks fit (the one running among them); the rest wait in the buffer.
+        assert_eq!(oks, PLANNER_BLOCKS);
+        assert_eq!(status(&mut d).buffer.unwrap().0, 0);
+        d.step(1.1); // the first 10 mm at 10 mm/s, with acceleration
+        let out = String::from_utf8(d.take_output()).unwrap();
+        assert!(out.contains("ok"), "a finished block frees a slot: {out:?}");
+    }
+
+    #[test]
+    fn motion_takes_the_planners_time_and_the_laser_fires_only_on_feed_moves() {
+        let mut d = device();
+        send(&mut d, "M4 S500\nG0 X10\n");
+        d.step(0.05);
+        assert!(!d.laser_on(), "the laser fired on a rapid");
+        send(&mut d, "G1 X110 F6000\n");
+        for _ in 0..100 {
+            d.step(0.01);
+        }
+        assert!(d.laser_on());
+        assert_eq!(status(&mut d).state, Some(State::Run));
+        for _ in 0..300 {
+            d.step(0.01);
+        }
+        assert_eq!(status(&mut d).state, Some(State::Idle));
+        assert_eq!(d.position(), [110.0, 0.0, 0.0]);
+        assert!(!d.laser_on());
+        // 100 mm at 100 mm/s with 2,500 mm/s² ramps: a little over 1 s.
+        assert!(
+            (d.record.laser_on_seconds - 1.04).abs() < 0.02,
+            "{}",
+            d.record.laser_on_seconds
+        );
+    }
+
+    #[test]
+    fn feed_hold_stops_dark_and_resume_goes_on() {
+        let mut d = device();
+        send(&mut d, "M4 S500\nG1 X200 F3000\n");
+        d.step(0.5);
+        assert!(d.laser_on());
+        send(&mut d, "!");
+        d.step(0.1);
+        assert!(!d.laser_on(), "the laser stays on in a hold");
+        let held = d.position();
+        d.step(1.0);
+        assert_eq!(d.position(), held);
+        assert_eq!(status(&mut d).state, Some(State::Hold(0)));
+        send(&mut d, "~");
+        d.step(0.5);
+        assert!(d.position()[0] > held[0]);
+    }
+
+    #[test]
+    fn reset_in_motion_alarms_and_locks_until_unlocked() {
+        let mut d = device();
+        send(&mut d, "M4 S500\nG1 X200 F3000\n");
+        d.step(0.5);
+        let out = send(&mut d, "\u{18}");
+        assert!(out.starts_with("ALARM:3\r\n"), "{out:?}");
+        assert!(
+            out.contains(BANNER) && out.contains("'$X' to unlock"),
+            "{out:?}"
+        );
+        assert!(!d.moving() && !d.laser_on());
+        assert_eq!(send(&mut d, "G1 X10\n"), "error:9\r\n");
+        assert!(send(&mut d, "$X\n").ends_with("ok\r\n"));
+        assert_eq!(send(&mut d, "G1 X10 F100\n"), "ok\r\n");
+    }
+
+    #[test]
+    fn settings_can_be_read_and_written() {
+        let mut d = device();
+        let dump = send(&mut d, "$$\n");
+        assert!(dump.contains("$110=10000.000\r\n"), "{dump}");
+        assert!(dump.contains("$32=1\r\n"), "{dump}");
+        assert_eq!(send(&mut d, "$110=5000\n"), "ok\r\n");
+        assert!(send(&mut d, "$$\n").contains("$110=5000.000"));
+        assert_eq!(send(&mut d, "$999=1\n"), "error:3\r\n");
+        assert_eq!(send(&mut d, "$110=-1\n"), "error:4\r\n");
+        assert!(send(&mut d, "$I\n").contains("[OPT:V,15,128]"));
+    }
+
+    #[test]
+    fn soft_limits_raise_alarm_2() {
+        let mut d = device();
+        let out = send(&mut d, "G1 X500 F1000\n");
+        assert!(out.starts_with("ALARM:2"), "{out:?}");
+        assert_eq!(d.state(), DeviceState::Alarm);
+        assert!(d.is_quiet());
+    }
+
+    #[test]
+    fn g_code_errors_carry_grbls_codes() {
+        let mut d = device();
+        assert_eq!(send(&mut d, "G1 X10\n"), "error:22\r\n"); // no feed yet
+        assert_eq!(send(&mut d, "G1 X10 X20 F10\n"), "error:25\r\n");
+        assert_eq!(send(&mut d, "Q1\n"), "error:20\r\n");
+        assert_eq!(send(&mut d, "\n"), "ok\r\n");
+    }
+
+    #[test]
+    fn a_corrupted_byte_changes_the_line() {
+        let mut f = Faults::default();
+        f.add("corrupt-byte=1").unwrap();
+        let mut d = device_with(f);
+        // 'G' (0x47) becomes 'C' (0x43): not a word GRBL knows.
+        assert_eq!(send(&mut d, "G0 X1\n"), "error:20\r\n");
+    }
+
+    #[test]
+    fn fault_specs_parse_and_bad_ones_are_named() {
+        let mut f = Faults::default();
+        f.add("error-at=12:33").unwrap();
+        f.add("delay-ok-at=3:1.5").unwrap();
+        assert_eq!(f.error_at_line, Some((12, 33)));
+        assert_eq!(f.delay_ok, Some((3, 1.5)));
+        assert!(f.add("error-at=12").unwrap_err().contains("error-at=12"));
+        assert!(f.add("explode=1").unwrap_err().contains("unknown fault"));
+    }
 }

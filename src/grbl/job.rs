@@ -13,6 +13,10 @@ use crate::gcode::parse::{Line, LineError, compact, parse_line};
 use crate::gcode::planner::{PLANNER_BLOCKS, Planner};
 use crate::machine::{Bed, GrblSettings};
 
+/// How far a reported position may sit from the programmed path: GRBL reports whole steps
+/// (0.0125 mm at 80 steps/mm, a common belt drive) rounded to 3 decimals.
+pub const POSITION_TOLERANCE_MM: f64 = 0.05;
+
 /// A job line that GRBL would reject, or a job that leaves the bed.
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
@@ -215,7 +219,6 @@ impl Job {
         let Some(p) = position else {
             return window;
         };
-        const ON_PATH_MM: f64 = 0.01;
         for i in window..acked {
             let path = &self.lines[i].path;
             if path.len() < 2 {
@@ -223,8 +226,8 @@ impl Job {
             }
             let on_path = path
                 .windows(2)
-                .any(|w| distance_to_segment(p, w[0], w[1]) <= ON_PATH_MM);
-            let at_end = distance(p, *path.last().expect("path")) <= ON_PATH_MM;
+                .any(|w| distance_to_segment(p, w[0], w[1]) <= POSITION_TOLERANCE_MM);
+            let at_end = distance(p, *path.last().expect("path")) <= POSITION_TOLERANCE_MM;
             if on_path && !at_end {
                 return i;
             }
@@ -237,7 +240,7 @@ impl Job {
                 self.lines[i]
                     .path
                     .last()
-                    .is_some_and(|e| distance(p, *e) <= ON_PATH_MM)
+                    .is_some_and(|e| distance(p, *e) <= POSITION_TOLERANCE_MM)
             })
             .map_or(window, |i| i + 1)
     }

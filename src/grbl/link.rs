@@ -44,8 +44,7 @@ impl Link {
                     Ok(_) => {
                         let line = String::from_utf8_lossy(&buf);
                         let line = line.trim_matches(['\r', '\n']);
-                        if !line.is_empty() && tx.send(Incoming::Line(line.to_string())).is_err()
-                        {
+                        if !line.is_empty() && tx.send(Incoming::Line(line.to_string())).is_err() {
                             return;
                         }
                     }

@@ -38,7 +38,7 @@ pub struct Sim {
 
 /// How long the device keeps the link up after the drop fault, so that answers already sent
 /// reach the host before the port goes.
-const DROP_LINGER: Duration = Duration::from_millis(100);
+const DROP_LINGER: Duration = Duration::from_millis(300);
 
 impl Sim {
     /// Opens a pseudo-terminal and starts the device on it.
@@ -53,17 +53,23 @@ impl Sim {
             .map_err(std::io::Error::other)?;
         let device = Arc::new(Mutex::new(Device::new(options.device.clone())));
         let stop = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = mpsc::channel::<Vec<u8>>();
+        let (tx, rx) = mpsc::channel::<Timed>();
+        // The drop fault closes the link: the reader's copy of the terminal must go too.
+        let hung_up = Arc::new(AtomicBool::new(false));
         let rx_thread = {
             let stop = stop.clone();
+            let hung_up = hung_up.clone();
             let baud = options.baud;
-            thread::spawn(move || read_link(&mut reader, baud, &tx, &stop))
+            thread::spawn(move || {
+                read_link(&mut reader, baud, &tx, &stop, &hung_up);
+                drop(reader);
+            })
         };
         let clock_thread = {
             let stop = stop.clone();
             let device = device.clone();
             let scale = options.time_scale;
-            thread::spawn(move || run_clock(master, slave, &device, &rx, scale, &stop))
+            thread::spawn(move || run_clock(master, slave, &device, &rx, scale, &stop, &hung_up))
         };
         Ok(Sim {
             path,
@@ -108,12 +114,26 @@ impl Drop for Sim {
     }
 }
 
-/// Reads what the host sends and hands it on at the link's speed.
-fn read_link(port: &mut TTYPort, baud: Option<u32>, tx: &mpsc::Sender<Vec<u8>>, stop: &AtomicBool) {
-    let byte_time = baud.map(|b| Duration::from_secs_f64(10.0 / f64::from(b)));
+/// Bytes with the moment each one has crossed the wire.
+type Timed = Vec<(Instant, u8)>;
+
+/// Reads what the host sends as soon as it is written, and stamps each byte with when a UART
+/// at `baud` would have delivered it: one byte time after the previous one, or after its own
+/// arrival if the wire was idle. (Sleeping here instead would lose the sleep's overshoot on
+/// every write and understate the link.)
+fn read_link(
+    port: &mut TTYPort,
+    baud: Option<u32>,
+    tx: &mpsc::Sender<Timed>,
+    stop: &AtomicBool,
+    hung_up: &AtomicBool,
+) {
+    let byte_time = baud.map_or(Duration::ZERO, |b| {
+        Duration::from_secs_f64(10.0 / f64::from(b))
+    });
     let mut wire_free = Instant::now();
     let mut buf = [0u8; 4096];
-    while !stop.load(Ordering::SeqCst) {
+    while !stop.load(Ordering::SeqCst) && !hung_up.load(Ordering::SeqCst) {
         let n = match port.read(&mut buf) {
             Ok(0) => continue,
             Ok(n) => n,
@@ -124,34 +144,16 @@ fn read_link(port: &mut TTYPort, baud: Option<u32>, tx: &mpsc::Sender<Vec<u8>>, 
                 continue;
             }
         };
-        let Some(byte_time) = byte_time else {
-            if tx.send(buf[..n].to_vec()).is_err() {
-                return;
-            }
-            continue;
-        };
-        // Bytes arrive one byte time apart, from when the wire was last free.
         wire_free = wire_free.max(Instant::now());
-        let mut batch = Vec::new();
-        for &b in &buf[..n] {
-            wire_free += byte_time;
-            batch.push(b);
-            let now = Instant::now();
-            if wire_free > now + Duration::from_micros(500) {
-                thread::sleep(wire_free - now);
-                if tx.send(std::mem::take(&mut batch)).is_err() {
-                    return;
-                }
-            }
-        }
-        if !batch.is_empty() {
-            let now = Instant::now();
-            if wire_free > now {
-                thread::sleep(wire_free - now);
-            }
-            if tx.send(batch).is_err() {
-                return;
-            }
+        let timed = buf[..n]
+            .iter()
+            .map(|&b| {
+                wire_free += byte_time;
+                (wire_free, b)
+            })
+            .collect();
+        if tx.send(timed).is_err() {
+            return;
         }
     }
 }
@@ -161,24 +163,35 @@ fn run_clock(
     master: TTYPort,
     slave: TTYPort,
     device: &Mutex<Device>,
-    rx: &mpsc::Receiver<Vec<u8>>,
+    rx: &mpsc::Receiver<Timed>,
     scale: f64,
     stop: &AtomicBool,
+    hung_up: &AtomicBool,
 ) {
     let mut link = Some((master, slave));
     let mut dropped_at: Option<Instant> = None;
     let mut last = Instant::now();
+    let mut wire: std::collections::VecDeque<(Instant, u8)> = Default::default();
     while !stop.load(Ordering::SeqCst) {
-        let bytes = rx.recv_timeout(Duration::from_millis(1));
+        // Wake for new bytes, for the next byte due, or after a millisecond.
+        let wait = wire.front().map_or(Duration::from_millis(1), |(due, _)| {
+            due.saturating_duration_since(Instant::now())
+                .min(Duration::from_millis(1))
+        });
+        if let Ok(bytes) = rx.recv_timeout(wait) {
+            wire.extend(bytes);
+        }
+        while let Ok(bytes) = rx.try_recv() {
+            wire.extend(bytes);
+        }
         let now = Instant::now();
         let dt = (now - last).as_secs_f64() * scale;
         last = now;
         let out = {
             let mut d = device.lock().unwrap_or_else(|p| p.into_inner());
-            if let Ok(bytes) = &bytes {
-                for &b in bytes {
-                    d.receive(b);
-                }
+            while wire.front().is_some_and(|(due, _)| *due <= now) {
+                let (_, b) = wire.pop_front().expect("a byte");
+                d.receive(b);
             }
             d.step(dt);
             if d.link_down() && dropped_at.is_none() {
@@ -186,14 +199,13 @@ fn run_clock(
             }
             d.take_output()
         };
-        if let Some((master, _)) = link.as_mut() {
-            if !out.is_empty() {
-                let _ = master.write_all(&out);
-            }
+        if let Some((master, _)) = link.as_mut().filter(|_| !out.is_empty()) {
+            let _ = master.write_all(&out);
         }
         if dropped_at.is_some_and(|t| now - t > DROP_LINGER) {
             // Both ends close: the host's next read or write fails.
             link = None;
+            hung_up.store(true, Ordering::SeqCst);
         }
     }
 }

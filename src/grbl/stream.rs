@@ -19,7 +19,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use super::job::Job;
+use super::job::{Job, POSITION_TOLERANCE_MM};
 use super::link::Link;
 use super::protocol::{Response, State, Status, alarm_meaning, error_meaning, parse_response};
 use crate::gcode::planner::PLANNER_BLOCKS;
@@ -157,20 +157,28 @@ impl std::fmt::Display for Stop {
             None => write!(f, "; no line was acknowledged")?,
         }
         match self.resume_at {
-            Some(n) => write!(f, "; first line not known to have run: {n} (resume with --from-line {n})")?,
+            Some(n) => write!(
+                f,
+                "; first line not known to have run: {n} (resume with --from-line {n})"
+            )?,
             None => write!(f, "; every line ran")?,
         }
         if self.halted {
             write!(f, "; motion stopped and laser off (feed hold, soft reset)")
         } else {
-            write!(f, "; the controller did not confirm a stop: check the machine")
+            write!(
+                f,
+                "; the controller did not confirm a stop: check the machine"
+            )
         }
     }
 }
 
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum StreamError {
-    #[error("no GRBL controller answered (no banner, no status report, not even after a soft reset)")]
+    #[error(
+        "no GRBL controller answered (no banner, no status report, not even after a soft reset)"
+    )]
     NoController,
     #[error("the port failed before the job started: {0}")]
     Port(String),
@@ -543,16 +551,19 @@ impl<'a> Driver<'a> {
         };
         let position = if halted { self.position() } else { None };
         let resume = job.first_not_run(acked, position);
-        let source_at = |i: usize| job.lines[i..].iter().find(|l| l.source > 0).map(|l| l.source);
-        let last_acked = acked
-            .checked_sub(1)
-            .and_then(|i| {
-                job.lines[..=i]
-                    .iter()
-                    .rev()
-                    .find(|l| l.source > 0)
-                    .map(|l| (l.source, l.text.clone()))
-            });
+        let source_at = |i: usize| {
+            job.lines[i..]
+                .iter()
+                .find(|l| l.source > 0)
+                .map(|l| l.source)
+        };
+        let last_acked = acked.checked_sub(1).and_then(|i| {
+            job.lines[..=i]
+                .iter()
+                .rev()
+                .find(|l| l.source > 0)
+                .map(|l| (l.source, l.text.clone()))
+        });
         Err(StreamError::Stopped(Stop {
             reason: if port_failed {
                 format!("the port vanished: {reason}")
@@ -560,12 +571,19 @@ impl<'a> Driver<'a> {
                 reason
             },
             last_acked,
-            resume_at: if resume < total { source_at(resume) } else { None },
+            resume_at: if resume < total {
+                source_at(resume)
+            } else {
+                None
+            },
             halted,
         }))
     }
 
-    /// After the last `ok`: waits until the machine has run everything.
+    /// After the last `ok`: waits until the machine has run everything. Any report that
+    /// arrives after the last `ok` was made after it (GRBL answers in order), so the first one
+    /// that shows the machine idle, its planner empty (when it reports `Bf:`) and the tool at
+    /// the job's last point ends the job.
     async fn wait_idle(
         &mut self,
         job: &Job,
@@ -574,8 +592,9 @@ impl<'a> Driver<'a> {
         faults: &[LineFault],
         events: &mut dyn FnMut(Event),
     ) -> Option<String> {
-        let asked = Instant::now();
+        let end = job.lines.iter().rev().find_map(|l| l.path.last().copied());
         let mut last_progress = Instant::now();
+        self.last_poll = Instant::now() - self.options.status_interval;
         loop {
             if self.cancelled() {
                 return Some("stopped by the user (Ctrl-C)".into());
@@ -592,12 +611,18 @@ impl<'a> Driver<'a> {
                     return Some("the controller reset itself before the job finished".into());
                 }
                 Ok(Some(Response::Status(s))) => {
-                    let planner_empty = s.buffer.is_none_or(|(blocks, _)| {
-                        blocks as usize >= PLANNER_BLOCKS
-                    });
-                    let done = matches!(s.state, Some(State::Idle) | Some(State::Check));
-                    // A report asked for before the last ok may predate the last line.
-                    if done && planner_empty && asked.elapsed() > self.options.status_interval {
+                    let planner_empty = s
+                        .buffer
+                        .is_none_or(|(blocks, _)| blocks as usize >= PLANNER_BLOCKS);
+                    let idle = matches!(s.state, Some(State::Idle) | Some(State::Check));
+                    let checking = s.state == Some(State::Check);
+                    let at_end = match (end, self.position()) {
+                        (Some(e), Some(p)) => {
+                            (0..3).all(|i| (e[i] - p[i]).abs() < POSITION_TOLERANCE_MM) || checking
+                        }
+                        _ => true,
+                    };
+                    if idle && planner_empty && at_end {
                         return None;
                     }
                 }
@@ -667,18 +692,14 @@ impl<'a> Driver<'a> {
     ) -> Progress {
         let position = self.position();
         let on = job.first_not_run(acked, position);
-        let done = on
-            .checked_sub(1)
-            .map_or(0.0, |i| job.lines[i].done_at);
+        let done = on.checked_sub(1).map_or(0.0, |i| job.lines[i].done_at);
         Progress {
             acked,
             total: job.lines.len(),
             state: self.state(),
             position,
             elapsed: started.elapsed(),
-            eta: Some(Duration::from_secs_f64(
-                (job.total_seconds - done).max(0.0),
-            )),
+            eta: Some(Duration::from_secs_f64((job.total_seconds - done).max(0.0))),
             errors: faults.len(),
         }
     }
@@ -707,7 +728,11 @@ fn differences(profile: &GrblSettings, machine: &GrblSettings) -> Vec<String> {
     {
         cmp(&format!("${}", 120 + i), p, m);
     }
-    cmp("$11", profile.junction_deviation_mm, machine.junction_deviation_mm);
+    cmp(
+        "$11",
+        profile.junction_deviation_mm,
+        machine.junction_deviation_mm,
+    );
     cmp("$12", profile.arc_tolerance_mm, machine.arc_tolerance_mm);
     cmp("$30", profile.spindle_max, machine.spindle_max);
     cmp("$31", profile.spindle_min, machine.spindle_min);
