@@ -41,13 +41,9 @@ pub enum PlaceError {
     BadSize(&'static str),
 }
 
-/// The drawing's path at its physical size in mm, y up, rotated, centred on the origin,
-/// within `accuracy_mm` of the curve (the part of placement that needs no bed).
-pub fn to_mm(
-    drawing: &Drawing,
-    placement: &Placement,
-    accuracy_mm: f64,
-) -> Result<BezPath, PlaceError> {
+/// The map from the drawing's source-image pixels to mm at its physical size, y up, rotated,
+/// centred on the origin, and the scale (mm per source pixel).
+pub fn mm_transform(drawing: &Drawing, placement: &Placement) -> Result<(Affine, f64), PlaceError> {
     let (lo, hi) = drawing.curve.bounds();
     let (lo, hi) = (drawing.source.to_source(lo), drawing.source.to_source(hi));
     let (w_px, h_px) = ((hi.x - lo.x).max(1e-9), (hi.y - lo.y).max(1e-9));
@@ -67,6 +63,17 @@ pub fn to_mm(
     let to_mm = Affine::rotate(placement.rotate_deg.to_radians())
         * Affine::scale_non_uniform(mm_per_px, -mm_per_px)
         * Affine::translate(-centre);
+    Ok((to_mm, mm_per_px))
+}
+
+/// The drawing's path at its physical size in mm, y up, rotated, centred on the origin,
+/// within `accuracy_mm` of the curve (the part of placement that needs no bed).
+pub fn to_mm(
+    drawing: &Drawing,
+    placement: &Placement,
+    accuracy_mm: f64,
+) -> Result<BezPath, PlaceError> {
+    let (to_mm, mm_per_px) = mm_transform(drawing, placement)?;
     let accuracy_px = accuracy_mm / mm_per_px / drawing.source.scale;
     let mut path = drawing.curve.to_bezpath_with(accuracy_px, Fitter::Fast);
     path.apply_affine(drawing.source.affine());

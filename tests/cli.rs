@@ -269,3 +269,109 @@ fn export_gcode_and_estimate_it() {
         "{msg}"
     );
 }
+
+#[test]
+fn export_dst_and_pes_estimate_and_preview_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let pes = dir.path().join("horse.pes");
+    let dst = dir.path().join("horse.dst");
+    let png = dir.path().join("horse.png");
+    for (file, format) in [(&pes, "pes"), (&dst, "dst")] {
+        let out = sld(&[
+            "export",
+            "fixtures/horse.sld.json",
+            "--machine",
+            "brother-pe800",
+            "--format",
+            format,
+            "--style",
+            "satin",
+            "--thread",
+            "Red",
+            "-o",
+            file.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    let est = sld(&[
+        "estimate",
+        pes.to_str().unwrap(),
+        "--machine",
+        "brother-pe800",
+        "--json",
+    ]);
+    assert!(est.status.success(), "{}", stderr(&est));
+    let e: serde_json::Value = serde_json::from_slice(&est.stdout).unwrap();
+    assert!(e["stitches"].as_u64().unwrap() > 1000);
+    assert_eq!(e["jumps"], 0);
+    assert!(e["seconds"].as_f64().unwrap() > 60.0);
+    let out = sld(&[
+        "preview",
+        pes.to_str().unwrap(),
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // The stitches are drawn in the thread's colour (Brother 5, red).
+    let img = image::open(&png).unwrap().to_rgb8();
+    let red = img
+        .pixels()
+        .filter(|p| p[0] > 200 && p[1] < 60 && p[2] < 60)
+        .count();
+    assert!(red > 1000, "only {red} red pixels");
+}
+
+#[test]
+fn embroidery_errors_name_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_file = dir.path().join("x.pes");
+    let out = sld(&[
+        "export",
+        "fixtures/horse.sld.json",
+        "--machine",
+        "tajima-commercial",
+        "--format",
+        "pes",
+        "-o",
+        out_file.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("reads dst, not pes"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!out_file.exists());
+    let out = sld(&[
+        "export",
+        "fixtures/horse.sld.json",
+        "--machine",
+        "brother-se600",
+        "--format",
+        "dst",
+        "--width-mm",
+        "300",
+        "-o",
+        out_file.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("larger than the 4x4 hoop"),
+        "{}",
+        stderr(&out)
+    );
+    let bad = dir.path().join("bad.dst");
+    std::fs::write(&bad, b"LA:garbage").unwrap();
+    let out = sld(&[
+        "estimate",
+        bad.to_str().unwrap(),
+        "--machine",
+        "brother-se600",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("bad.dst: truncated"),
+        "{}",
+        stderr(&out)
+    );
+}

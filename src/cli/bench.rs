@@ -37,6 +37,16 @@ pub enum Bench {
         #[arg(long, default_value_t = 115_200)]
         baud: u32,
     },
+    /// Embroidery: stitches and estimated time of drawings in each style on a Brother PE800,
+    /// and DST/PES writer speed.
+    Stitches {
+        /// Drawings (`.sld.json`).
+        #[arg(required = true)]
+        drawings: Vec<PathBuf>,
+        /// Design width, mm.
+        #[arg(long, default_value_t = 100.0)]
+        width_mm: f64,
+    },
     /// Tour length on random uniform instances, against LKH (PyPI `elkai`) when installed.
     Tour {
         /// Instance sizes.
@@ -58,6 +68,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         Bench::Fit { drawings } => bench_fit(&drawings),
         Bench::Estimate { lines } => bench_estimate(lines),
         Bench::Stream { lines, baud } => bench_stream(lines, baud),
+        Bench::Stitches { drawings, width_mm } => bench_stitches(&drawings, width_mm),
     }
 }
 
@@ -181,6 +192,61 @@ fn bench_stream(lines: usize, baud: u32) -> anyhow::Result<()> {
             100.0 * rate / bound,
             sim.device().record.overflow_bytes
         );
+    }
+    Ok(())
+}
+
+fn bench_stitches(drawings: &[PathBuf], width_mm: f64) -> anyhow::Result<()> {
+    use sld::export::embroidery::{self, StitchOptions, Style, dst, estimate, pes};
+    let profile = sld::machine::Profile::load("brother-pe800")?;
+    let settings = profile.embroidery.clone().expect("embroidery profile");
+    println!(
+        "| drawing | style | stitches | estimated time | top / bobbin thread (m) | plan (ms) | \
+         DST writer (stitches/s) | PES writer (stitches/s) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for path in drawings {
+        let drawing = sld::drawing::Drawing::read(path)?;
+        for style in [Style::Running, Style::Bean, Style::Satin] {
+            let placement = sld::geom::Placement {
+                width_mm: Some(width_mm),
+                ..Default::default()
+            };
+            let options = StitchOptions {
+                style,
+                ..StitchOptions::default()
+            };
+            let started = Instant::now();
+            let plan = embroidery::plan(&drawing, &profile, &placement, None, &options)?;
+            let plan_ms = started.elapsed().as_secs_f64() * 1e3;
+            let pattern = plan.pattern(20, "bench");
+            let e = estimate::estimate(&pattern, &settings, style == Style::Satin);
+            // Writers: repeat until 0.5 s has passed.
+            let rate = |write: &dyn Fn() -> usize| {
+                let started = Instant::now();
+                let mut n = 0usize;
+                while started.elapsed().as_secs_f64() < 0.5 {
+                    n += write();
+                }
+                n as f64 / started.elapsed().as_secs_f64()
+            };
+            let dst_rate = rate(&|| {
+                std::hint::black_box(dst::write(&pattern));
+                pattern.records.len()
+            });
+            let pes_rate = rate(&|| {
+                std::hint::black_box(pes::write(&pattern, [130.0, 180.0]).ok());
+                pattern.records.len()
+            });
+            println!(
+                "| {} | {style:?} | {} | {} | {:.2} / {:.2} | {plan_ms:.0} | {dst_rate:.2e} | {pes_rate:.2e} |",
+                path.file_name().unwrap_or_default().to_string_lossy(),
+                e.stitches,
+                super::hms(e.seconds),
+                e.top_thread_m,
+                e.bobbin_thread_m,
+            );
+        }
     }
     Ok(())
 }

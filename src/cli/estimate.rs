@@ -7,6 +7,7 @@ use sld::drawing::Drawing;
 use sld::estimate::{Estimate, estimate};
 use sld::machine::Profile;
 
+use super::embroidery::{self, EmbroideryArgs};
 use super::laser::LaserArgs;
 use super::wire::WireArgs;
 
@@ -30,10 +31,34 @@ pub struct Args {
     laser: LaserArgs,
     #[command(flatten)]
     wire: WireArgs,
+    #[command(flatten)]
+    embroidery: EmbroideryArgs,
 }
 
 pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let profile = Profile::load(&args.machine)?;
+    if profile.kind == sld::machine::Kind::Embroidery {
+        let settings = profile.embroidery.as_ref().expect("embroidery profile");
+        let pattern = if embroidery::is_stitch_file(&args.input) {
+            embroidery::read_stitch_file(&args.input)?
+        } else {
+            let drawing = Drawing::read(&args.input)?;
+            args.embroidery
+                .plan(&drawing, &args.input, &profile, &args.laser)?
+                .1
+        };
+        let e = sld::export::embroidery::estimate::estimate(
+            &pattern,
+            settings,
+            args.embroidery.is_satin(),
+        );
+        if args.json {
+            println!("{}", serde_json::to_string(&e)?);
+        } else {
+            embroidery::print_estimate(&e);
+        }
+        return Ok(());
+    }
     if profile.kind == sld::machine::Kind::Wire {
         let drawing = Drawing::read(&args.input)?;
         let (plan, settings) = super::wire::plan(&drawing, &profile, &args.laser, &args.wire)?;

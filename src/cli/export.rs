@@ -7,6 +7,7 @@ use sld::drawing::Drawing;
 use sld::drawing::svg::{self, SvgOptions};
 use sld::machine::Profile;
 
+use super::embroidery::EmbroideryArgs;
 use super::laser::LaserArgs;
 use super::wire::{self, WireArgs};
 
@@ -24,6 +25,10 @@ enum Format {
     Diwire,
     /// G-code for a GRBL-driven bender with the profile's axis mapping.
     WireGcode,
+    /// Tajima DST stitches for an embroidery profile.
+    Dst,
+    /// Brother PES (version 1 with its PEC block) for an embroidery profile.
+    Pes,
 }
 
 #[derive(Debug, clap::Args)]
@@ -42,6 +47,8 @@ pub struct Args {
     laser: LaserArgs,
     #[command(flatten)]
     wire: WireArgs,
+    #[command(flatten)]
+    embroidery: EmbroideryArgs,
 }
 
 fn machine(args: &Args) -> anyhow::Result<Profile> {
@@ -71,6 +78,36 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             let source = args.drawing.display().to_string();
             let text = args.laser.job(&drawing, &source, &profile)?;
             write(&args.output, &text)?;
+        }
+        Format::Dst | Format::Pes => {
+            let profile = machine(&args)?;
+            let (plan, pattern) =
+                args.embroidery
+                    .plan(&drawing, &args.drawing, &profile, &args.laser)?;
+            let format = if matches!(args.format, Format::Dst) {
+                "dst"
+            } else {
+                "pes"
+            };
+            args.embroidery
+                .write(&plan, &pattern, format, &profile, &args.output)?;
+            if !ctx.quiet {
+                let settings = profile.embroidery.as_ref().expect("embroidery profile");
+                let e = sld::export::embroidery::estimate::estimate(
+                    &pattern,
+                    settings,
+                    args.embroidery.is_satin(),
+                );
+                eprintln!(
+                    "{} stitches, {:.1} x {:.1} mm in the {} hoop, about {} on {}",
+                    e.stitches,
+                    e.width_mm,
+                    e.height_mm,
+                    plan.hoop.name,
+                    super::hms(e.seconds),
+                    profile.name
+                );
+            }
         }
         Format::Bends | Format::BendsJson | Format::Diwire | Format::WireGcode => {
             let profile = machine(&args)?;

@@ -1,6 +1,7 @@
 //! clap definitions and dispatch. Exit status: 0 success, 1 failure, 2 usage (clap's own).
 
 mod bench;
+mod embroidery;
 mod estimate;
 mod export;
 mod generate;

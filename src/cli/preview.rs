@@ -1,4 +1,4 @@
-//! `sld preview DRAWING -o out.png`
+//! `sld preview DRAWING|STITCHES.pes|.dst -o out.png`
 
 use std::path::PathBuf;
 
@@ -8,7 +8,7 @@ use sld::drawing::preview::{self, PreviewOptions};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The drawing (`.sld.json`).
+    /// The drawing (`.sld.json`), or a stitch file (`.dst`, `.pes`) to draw its stitches.
     drawing: PathBuf,
     /// Where to write the PNG.
     #[arg(short, long)]
@@ -28,6 +28,14 @@ pub struct Args {
 }
 
 pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
+    if super::embroidery::is_stitch_file(&args.drawing) {
+        let pattern = super::embroidery::read_stitch_file(&args.drawing)?;
+        super::embroidery::write_preview(&pattern, &args.output, args.size)?;
+        if !ctx.quiet {
+            eprintln!("wrote {}", args.output.display());
+        }
+        return Ok(());
+    }
     let drawing = Drawing::read(&args.drawing)?;
     let overlay = match &args.overlay {
         Some(path) => Some(
