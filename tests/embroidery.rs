@@ -144,10 +144,16 @@ fn every_style_round_trips_through_dst_and_pes_on_fixtures_and_synthetic_curves(
             let expected = pattern.from_origin();
             let from_dst = dst::read(&dst::write(&pattern)).unwrap();
             assert_eq!(from_dst.records, expected.records, "{label}: DST");
-            let from_pes = pes::read(&pes::write(&pattern, [130.0, 180.0]).unwrap()).unwrap();
-            assert_eq!(from_pes.records, expected.records, "{label}: PES");
-            assert_eq!(from_pes.threads, vec![5], "{label}: PES thread");
-            assert_eq!(from_pes.label, name);
+            for version in [pes::Version::V1, pes::Version::V6] {
+                let bytes = pes::write(&pattern, [130.0, 180.0], version).unwrap();
+                let from_pes = pes::read(&bytes).unwrap();
+                assert_eq!(
+                    from_pes.records, expected.records,
+                    "{label}: PES {version:?}"
+                );
+                assert_eq!(from_pes.threads, vec![5], "{label}: PES thread");
+                assert_eq!(from_pes.label, name);
+            }
         }
     }
 }
@@ -361,11 +367,14 @@ fn pyembroidery_reads_every_file_as_planned() {
             let pattern = plan.pattern(5, name);
             let base = dir.path().join(format!("{name}-{style:?}"));
             let d = base.with_extension("dst");
-            let p = base.with_extension("pes");
             std::fs::write(&d, dst::write(&pattern)).unwrap();
-            std::fs::write(&p, pes::write(&pattern, [130.0, 180.0]).unwrap()).unwrap();
             files.push((d, pattern.clone()));
-            files.push((p, pattern));
+            for (version, suffix) in [(pes::Version::V1, "v1"), (pes::Version::V6, "v6")] {
+                let p = dir.path().join(format!("{name}-{style:?}-{suffix}.pes"));
+                let bytes = pes::write(&pattern, [130.0, 180.0], version).unwrap();
+                std::fs::write(&p, bytes).unwrap();
+                files.push((p, pattern.clone()));
+            }
         }
     }
     let out = Process::new("python3")
@@ -457,7 +466,11 @@ proptest! {
     ) {
         let drawing = drawing_of(circle(200.0, 1.0, 20));
         let pattern = plan(&drawing, Style::Running, 40.0).pattern(20, "c");
-        for mut file in [dst::write(&pattern), pes::write(&pattern, [100.0, 100.0]).unwrap()] {
+        for mut file in [
+            dst::write(&pattern),
+            pes::write(&pattern, [100.0, 100.0], pes::Version::V1).unwrap(),
+            pes::write(&pattern, [100.0, 100.0], pes::Version::V6).unwrap(),
+        ] {
             for &(at, v) in &flips {
                 let n = file.len();
                 file[at % n] = v;

@@ -235,7 +235,7 @@ fn bench_stitches(drawings: &[PathBuf], width_mm: f64) -> anyhow::Result<()> {
                 pattern.records.len()
             });
             let pes_rate = rate(&|| {
-                std::hint::black_box(pes::write(&pattern, [130.0, 180.0]).ok());
+                std::hint::black_box(pes::write(&pattern, [130.0, 180.0], pes::Version::V1).ok());
                 pattern.records.len()
             });
             println!(

@@ -28,6 +28,14 @@ pub enum UnderlayArg {
     None,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PesVersion {
+    #[value(name = "1")]
+    V1,
+    #[value(name = "6")]
+    V6,
+}
+
 #[derive(Debug, Clone, clap::Args)]
 pub struct EmbroideryArgs {
     /// Stitch style along the curve (embroidery profiles).
@@ -57,9 +65,9 @@ pub struct EmbroideryArgs {
     /// Hoop by name (the profile's first otherwise; `sld machines --show PROFILE`).
     #[arg(long)]
     hoop: Option<String>,
-    /// PES version to write (1, the most widely read).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=1))]
-    pes_version: u8,
+    /// PES version to write: 1 (the most widely read) or 6 (PE-Design 6's header).
+    #[arg(long, value_enum, default_value_t = PesVersion::V1)]
+    pes_version: PesVersion,
     /// Also draw the stitches to this PNG.
     #[arg(long)]
     stitch_preview: Option<std::path::PathBuf>,
@@ -139,8 +147,15 @@ impl EmbroideryArgs {
         }
         let bytes = match format {
             "dst" => dst::write(pattern),
-            _ => pes::write(pattern, [plan.hoop.width_mm, plan.hoop.height_mm])
-                .map_err(anyhow::Error::msg)?,
+            _ => pes::write(
+                pattern,
+                [plan.hoop.width_mm, plan.hoop.height_mm],
+                match self.pes_version {
+                    PesVersion::V1 => pes::Version::V1,
+                    PesVersion::V6 => pes::Version::V6,
+                },
+            )
+            .map_err(anyhow::Error::msg)?,
         };
         sld::atomic::write(output, &bytes)
             .with_context(|| format!("{}: cannot write", output.display()))?;

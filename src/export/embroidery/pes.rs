@@ -49,20 +49,78 @@ pub fn check(pattern: &Pattern) -> Result<(), String> {
     Ok(())
 }
 
-/// The PES file (version 1). `hoop_mm` picks the PES hoop code (100 × 100 or 130 × 180).
-pub fn write(pattern: &Pattern, hoop_mm: [f64; 2]) -> Result<Vec<u8>, String> {
+/// PES versions sld writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Version {
+    /// `#PES0001`: the most widely read.
+    V1,
+    /// `#PES0060`: PE-Design 6's header with the design's metadata and its thread list.
+    V6,
+}
+
+fn string8(out: &mut Vec<u8>, s: &str) {
+    let s = &s.as_bytes()[..s.len().min(255)];
+    out.push(s.len() as u8);
+    out.extend_from_slice(s);
+}
+
+/// Version 6's header after the PEC offset: page and grid settings as PE-Design writes them,
+/// an identity transform, and the thread list.
+fn header_v6(out: &mut Vec<u8>, large: bool, label: &str, thread: u8) {
+    u16le(out, u16::from(large));
+    out.extend_from_slice(b"02");
+    string8(out, label); // name
+    for _ in 0..4 {
+        string8(out, ""); // category, author, keywords, comments
+    }
+    // Optimize hoop change, custom page, hoop w/h, existing area, design w/h, page section
+    // w/h, p6, background and foreground colours, grid, axes, snap, interval, p9, optimize
+    // entry/exit points.
+    for v in [
+        0, 0, 100, 100, 0, 200, 200, 100, 100, 100, 7, 19, 1, 1, 0, 100, 1, 0,
+    ] {
+        u16le(out, v);
+    }
+    out.push(0); // no "from image" file name
+    for v in [1.0, 0.0, 0.0, 1.0, 0.0, 0.0] {
+        f32le(out, v);
+    }
+    for _ in 0..3 {
+        u16le(out, 0); // fill patterns, motifs, feather patterns
+    }
+    u16le(out, 1); // one thread
+    let [r, g, b] = super::palette::rgb(thread);
+    string8(out, &thread.to_string());
+    out.extend_from_slice(&[r, g, b, 0]);
+    out.extend_from_slice(&0x0Au32.to_le_bytes());
+    string8(out, super::palette::name(thread));
+    string8(out, "Brother");
+    string8(out, "Brother");
+    u16le(out, 1); // one object
+}
+
+/// The PES file. `hoop_mm` picks the PES hoop code (100 × 100 or 130 × 180).
+pub fn write(pattern: &Pattern, hoop_mm: [f64; 2], version: Version) -> Result<Vec<u8>, String> {
     check(pattern)?;
     let p = pattern.from_origin();
     let (min_x, min_y, max_x, max_y) = p.extents();
     let (w, h) = (max_x - min_x, max_y - min_y);
     let thread = p.threads.first().copied().unwrap_or(20);
-    let mut out = Vec::new();
-    out.extend_from_slice(b"#PES0001");
-    out.extend_from_slice(&[0; 4]); // PEC offset, patched below
-    u16le(&mut out, 1); // scale to fit
     let large = hoop_mm[0] > 100.0 || hoop_mm[1] > 100.0;
-    u16le(&mut out, u16::from(large)); // 0: 100 × 100, 1: 130 × 180
-    u16le(&mut out, 1); // one object
+    let mut out = Vec::new();
+    out.extend_from_slice(match version {
+        Version::V1 => b"#PES0001",
+        Version::V6 => b"#PES0060",
+    });
+    out.extend_from_slice(&[0; 4]); // PEC offset, patched below
+    match version {
+        Version::V1 => {
+            u16le(&mut out, 1); // scale to fit
+            u16le(&mut out, u16::from(large)); // 0: 100 × 100, 1: 130 × 180
+            u16le(&mut out, 1); // one object
+        }
+        Version::V6 => header_v6(&mut out, large, &p.file_label(), thread),
+    }
     out.extend_from_slice(&[0xFF, 0xFF, 0x00, 0x00]);
     string16(&mut out, "CEmbOne");
     for _ in 0..8 {
@@ -106,9 +164,23 @@ pub fn write(pattern: &Pattern, hoop_mm: [f64; 2]) -> Result<Vec<u8>, String> {
     u16le(&mut out, 0);
     u16le(&mut out, u16::from(thread));
     out.extend_from_slice(&[0; 4]); // no more objects
+    if version == Version::V6 {
+        // The object tree: none, then the order of the one colour block.
+        out.extend_from_slice(&[0; 8]);
+        out.extend_from_slice(&[0; 8]);
+    }
     let pec_at = out.len() as u32;
     out[8..12].copy_from_slice(&pec_at.to_le_bytes());
     out.extend(pec(&p, thread));
+    if version == Version::V6 {
+        // Addendum: the palette index per colour, padding, a blank per colour, then its RGB.
+        out.push(thread);
+        out.resize(out.len() + 127, b' ');
+        out.resize(out.len() + 0x90, 0);
+        let [r, g, b] = super::palette::rgb(thread);
+        out.extend_from_slice(&[b, g, r]);
+        u16le(&mut out, 0);
+    }
     Ok(out)
 }
 
