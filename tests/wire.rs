@@ -223,7 +223,7 @@ fn a_fixture_drawing_bends_and_is_timed() {
     let w = diwire();
     // The dolphin's fin and tail tips are near-cusps that a 4 mm minimum feed cannot follow
     // within 0.5 mm: the export refuses without --force, and with it stays within 2 mm
-    // (measured 1.58 mm at the tips, 0.30 mm on average).
+    // (measured 1.66 mm at the tips, 0.24 mm on average).
     let e = wire::plan(&curve, &w, 0.5, false, false).unwrap_err();
     assert!(
         matches!(
@@ -234,7 +234,7 @@ fn a_fixture_drawing_bends_and_is_timed() {
     );
     let plan = wire::plan(&curve, &w, 0.5, false, true).unwrap();
     assert!(
-        plan.max_deviation_mm < 2.0 && plan.mean_deviation_mm < 0.4,
+        plan.max_deviation_mm < 2.0 && plan.mean_deviation_mm < 0.3,
         "{plan:?}"
     );
     assert_limits(&plan, &w, true);
@@ -246,4 +246,27 @@ fn a_fixture_drawing_bends_and_is_timed() {
     let png = wire::preview_png(&curve, &plan, 300).unwrap();
     let img = image::load_from_memory(&png).unwrap();
     assert_eq!(img.width().max(img.height()), 300);
+}
+
+#[test]
+fn split_corners_do_not_drift_along_the_wire() {
+    // The horse's hooves and tail need many split corners; steering from the built wire keeps
+    // the rest of the drawing on the curve (measured 0.30 mm on average at 400 mm, 2.7 mm at
+    // the worst hoof) and the wire never crosses itself at a split.
+    let d = sld::drawing::Drawing::read(std::path::Path::new("fixtures/horse.sld.json")).unwrap();
+    let placement = sld::geom::Placement {
+        width_mm: Some(400.0),
+        ..Default::default()
+    };
+    let curve = wire::drawing_polyline(&d, &placement).unwrap();
+    let w = diwire();
+    let plan = wire::plan(&curve, &w, 0.5, false, true).unwrap();
+    assert!(
+        plan.mean_deviation_mm < 0.4,
+        "mean {}",
+        plan.mean_deviation_mm
+    );
+    assert!(plan.max_deviation_mm < 3.5, "max {}", plan.max_deviation_mm);
+    assert!(plan.crossings.is_empty(), "{:?}", plan.crossings);
+    assert_limits(&plan, &w, true);
 }

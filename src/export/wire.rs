@@ -112,97 +112,7 @@ pub fn plan(
     if curve.len() < 2 {
         return Err(WireError::Empty);
     }
-    // Chords within 60 % of the tolerance leave room for the quantization of angles.
-    let chord_tol = 0.6 * tolerance;
-    let mut vertices = vec![curve[0]];
-    let mut i = 0;
-    while i + 1 < curve.len() {
-        let mut j = i + 1;
-        // Length along the curve since the last vertex: a feed is measured along the wire, so
-        // a hairpin whose two sides come close again still ends its feed at the turn.
-        let mut run = curve[i].distance(curve[j]);
-        while j + 1 < curve.len() {
-            let next = j + 1;
-            let ok = (i + 1..next)
-                .all(|k| distance_to_segment(curve[k], curve[i], curve[next]) <= chord_tol);
-            // Past the tolerance, the feed ends once it is long enough for the bender, or
-            // (a hairpin whose sides come back together) once the wire has run three minimum
-            // feeds; a feed still too short is then reported, not hidden.
-            let long_enough = curve[i].distance(curve[j]) >= wire.min_feed_mm;
-            if !ok && (long_enough || run >= 3.0 * wire.min_feed_mm) {
-                break;
-            }
-            run += curve[j].distance(curve[next]);
-            j = next;
-        }
-        vertices.push(curve[j]);
-        i = j;
-    }
-    if vertices.len() < 2 {
-        return Err(WireError::Empty);
-    }
-    let headings: Vec<f64> = vertices
-        .windows(2)
-        .map(|w| (w[1] - w[0]).y.atan2((w[1] - w[0]).x).to_degrees())
-        .collect();
-    let lengths: Vec<f64> = vertices.windows(2).map(|w| w[0].distance(w[1])).collect();
-    let merge_below = wire
-        .springback
-        .min_kept_deg
-        .max(wire.bend_resolution_deg / 2.0);
-    let mut rows: Vec<Bend> = Vec::new();
-    let mut heading = headings[0];
-    let mut feed = 0.0;
-    // Feed taken from the next straight by a split corner.
-    let mut pending = 0.0;
-    let mut along = 0.0;
-    for (k, length) in lengths.iter().enumerate() {
-        feed += length;
-        along += length;
-        let Some(&next) = headings.get(k + 1) else {
-            break;
-        };
-        // Error diffusion: aim at the true heading of the next feed from the built heading.
-        let wanted = wrap_deg(next - heading);
-        let q = (wanted / wire.bend_resolution_deg).round() * wire.bend_resolution_deg;
-        if q.abs() < merge_below {
-            continue; // the wire would not keep it: carry on straight
-        }
-        // A corner sharper than the pin can make is split into equal bends a minimum feed
-        // apart, centred on the corner (the deviation check says whether that is close enough).
-        let parts = (1..=8)
-            .find(|&k| commanded(wire, q / k as f64).abs() <= wire.max_bend_deg)
-            .ok_or(WireError::BendTooSharp {
-                angle: q,
-                commanded: commanded(wire, q),
-                at_mm: along,
-                max: wire.max_bend_deg,
-            })?;
-        let part = (q / parts as f64 / wire.bend_resolution_deg).round() * wire.bend_resolution_deg;
-        // The previous split ate into this straight; this one centres on its corner as far as
-        // the straight keeps a minimum feed, and takes the rest from the next straight.
-        let spread = (parts - 1) as f64 * wire.min_feed_mm / 2.0;
-        feed -= pending;
-        let take = spread.min(feed - wire.min_feed_mm).max(0.0);
-        feed -= take;
-        pending = 2.0 * spread - take;
-        for k in 0..parts {
-            let bend = if k + 1 == parts {
-                q - part * (parts - 1) as f64
-            } else {
-                part
-            };
-            rows.push(Bend {
-                feed_mm: if k == 0 { feed } else { wire.min_feed_mm },
-                bend_deg: bend,
-                commanded_deg: commanded(wire, bend),
-                rotate_deg: 0.0,
-            });
-        }
-        heading += q;
-        feed = 0.0;
-    }
-    feed -= pending;
+    let (heading_deg, mut rows, feed) = steer(curve, wire, tolerance)?;
     let mut at = 0.0;
     for r in &rows {
         at += r.feed_mm;
@@ -214,13 +124,6 @@ pub fn plan(
             });
         }
     }
-    if feed < 0.0 {
-        return Err(WireError::FeedTooShort {
-            feed,
-            at_mm: at,
-            min: wire.min_feed_mm,
-        });
-    }
     rows.push(Bend {
         feed_mm: feed,
         bend_deg: 0.0,
@@ -229,7 +132,7 @@ pub fn plan(
     });
     let mut plan = BendPlan {
         start: [curve[0].x, curve[0].y],
-        heading_deg: headings[0],
+        heading_deg,
         rows,
         crossings: Vec::new(),
         max_deviation_mm: 0.0,
@@ -251,6 +154,134 @@ pub fn plan(
         add_hops(&mut plan);
     }
     Ok(plan)
+}
+
+/// Most bends one corner is split into.
+const MAX_SPLIT: usize = 8;
+
+/// The bends, by steering the wire as it is built: from the built tip and heading, aim at the
+/// farthest point of the curve that a straight feed reaches within the chord tolerance (and at
+/// least a minimum feed away), bend toward it by the quantized angle, feed to it. Because each
+/// aim starts from where the wire really is, quantization and split corners do not add up
+/// along the wire. A corner sharper than the pin can bend is taken as the largest bend the pin
+/// makes, a minimum feed, and a fresh aim. Returns the first heading (degrees), the rows
+/// before the last feed, and the last feed.
+fn steer(
+    curve: &[DVec2],
+    wire: &WireSettings,
+    tolerance: f64,
+) -> Result<(f64, Vec<Bend>, f64), WireError> {
+    // Chords within 60 % of the tolerance leave room for the quantization of angles.
+    let chord_tol = 0.6 * tolerance;
+    let last = curve.len() - 1;
+    let res = wire.bend_resolution_deg;
+    let merge_below = wire.springback.min_kept_deg.max(res / 2.0);
+    // Arc length along the curve, for progress and the hairpin rule.
+    let mut arc = vec![0.0; curve.len()];
+    for k in 1..curve.len() {
+        arc[k] = arc[k - 1] + curve[k - 1].distance(curve[k]);
+    }
+    // The farthest curve index a straight feed from `p` reaches, scanning from `from`.
+    let target = |p: DVec2, from: usize| {
+        let mut j = (from + 1).min(last);
+        while j < last {
+            let next = j + 1;
+            let ok = (from + 1..next)
+                .all(|k| distance_to_segment(curve[k], p, curve[next]) <= chord_tol);
+            let long_enough = p.distance(curve[j]) >= wire.min_feed_mm;
+            // A hairpin whose sides come back together ends its feed after three minimum feeds.
+            if !ok && (long_enough || arc[j] - arc[from] >= 3.0 * wire.min_feed_mm) {
+                break;
+            }
+            j = next;
+        }
+        j
+    };
+    // The largest quantized bend of `q`'s sign the pin can make.
+    let largest = |q: f64| {
+        let mut b = (wire.max_bend_deg / res).floor() * res;
+        while b > 0.0 && commanded(wire, q.signum() * b).abs() > wire.max_bend_deg {
+            b -= res;
+        }
+        q.signum() * b
+    };
+    let heading_of = |v: DVec2| v.y.atan2(v.x).to_degrees();
+    let mut p = curve[0];
+    let mut index = 0;
+    let mut j = target(p, 0);
+    let first = heading_of(curve[j] - p);
+    let mut heading = first;
+    let mut feed = p.distance(curve[j]);
+    let mut rows = Vec::new();
+    let mut along = 0.0;
+    // Straight wire since the last bend.
+    let mut straight = 0.0;
+    // Consecutive largest-possible bends taken for one corner, and the corner's angle.
+    let mut split: Option<(usize, f64)> = None;
+    let too_sharp = |angle: f64, at_mm: f64| WireError::BendTooSharp {
+        angle,
+        commanded: commanded(wire, angle),
+        at_mm,
+        max: wire.max_bend_deg,
+    };
+    // Every step moves along the curve or turns; this bounds a pathological loop.
+    for _ in 0..4 * curve.len() + 16 {
+        let u = DVec2::from_angle(heading.to_radians());
+        p += feed * u;
+        along += feed;
+        straight += feed;
+        index = index.max(j);
+        // Off the curve after a split corner: go on from the nearest curve point ahead, so the
+        // next aim never points back over wire already bent.
+        if split.is_some() {
+            let reach = arc[index] + 3.0 * wire.min_feed_mm;
+            if let Some(k) = (index..=last)
+                .take_while(|&k| arc[k] <= reach)
+                .min_by(|&a, &b| p.distance(curve[a]).total_cmp(&p.distance(curve[b])))
+            {
+                index = k;
+            }
+        }
+        if index >= last {
+            return Ok((first, rows, straight));
+        }
+        j = target(p, index);
+        let wanted = wrap_deg(heading_of(curve[j] - p) - heading);
+        let mut q = (wanted / res).round() * res;
+        let mut next_feed = p.distance(curve[j]);
+        if commanded(wire, q).abs() > wire.max_bend_deg {
+            let b = largest(q);
+            // A corner is split into at most 8 bends, as a bender's own software allows.
+            let (n, corner) = split.map_or((1, q), |(n, a)| (n + 1, a));
+            if b == 0.0 || n > MAX_SPLIT {
+                return Err(too_sharp(corner, along));
+            }
+            split = Some((n, corner));
+            q = b;
+            next_feed = wire.min_feed_mm;
+            // Stay at this point of the curve: the next aim starts from the new tip.
+            j = index;
+        }
+        if q.abs() < merge_below {
+            // The wire would not keep so small a bend: feed on straight, as far as the aim.
+            let ahead = (curve[j] - p).dot(u);
+            feed = if ahead > 1e-6 { ahead } else { next_feed };
+            continue;
+        }
+        if j != index {
+            split = None;
+        }
+        rows.push(Bend {
+            feed_mm: straight,
+            bend_deg: q,
+            commanded_deg: commanded(wire, q),
+            rotate_deg: 0.0,
+        });
+        straight = 0.0;
+        heading += q;
+        feed = next_feed;
+    }
+    Err(too_sharp(split.map_or(0.0, |s| s.1), along))
 }
 
 /// The wire's vertices rebuilt from the rows' target angles.
