@@ -270,3 +270,22 @@ fn split_corners_do_not_drift_along_the_wire() {
     assert!(plan.crossings.is_empty(), "{:?}", plan.crossings);
     assert_limits(&plan, &w, true);
 }
+
+#[test]
+fn a_letter_fixture_bends_within_the_tolerance_without_force() {
+    // `sld generate --text O --seed 1`: a drawing with no near-cusps.
+    let d =
+        sld::drawing::Drawing::read(std::path::Path::new("fixtures/letter-o.sld.json")).unwrap();
+    let placement = sld::geom::Placement {
+        width_mm: Some(150.0),
+        ..Default::default()
+    };
+    let curve = wire::drawing_polyline(&d, &placement).unwrap();
+    let w = diwire();
+    let plan = wire::plan(&curve, &w, 0.5, false, false).unwrap();
+    assert!(plan.max_deviation_mm <= 0.5, "{}", plan.max_deviation_mm);
+    assert_limits(&plan, &w, false);
+    // Reading the CSV back rebuilds the same wire.
+    let rows = wire::read_csv(&wire::to_csv(&plan)).unwrap();
+    assert_eq!(rows.len(), plan.rows.len());
+}
