@@ -17,6 +17,9 @@ enum GuidanceArg {
     Edges,
     /// Multi-scale tone match through the soft rasterizer (fills shapes; for comparison).
     Tone,
+    /// Score distillation from a diffusion model (--sds-model, --prompt).
+    #[cfg(feature = "sds")]
+    Sds,
 }
 
 #[derive(Debug, clap::Args)]
@@ -69,6 +72,22 @@ pub struct Args {
     /// Horizontal lead-in at the left and lead-out at the right, so motifs chain.
     #[arg(long, conflicts_with = "fixed_ends")]
     horizontal_ends: bool,
+    /// Text prompt for SDS (the model directory must have been exported with it).
+    #[cfg(feature = "sds")]
+    #[arg(long, requires = "sds_model")]
+    prompt: Option<String>,
+    /// Model directory exported by scripts/export_sds.py; implies --guidance sds.
+    #[cfg(feature = "sds")]
+    #[arg(long, requires = "prompt")]
+    sds_model: Option<PathBuf>,
+    /// Classifier-free guidance scale s in ε_c + s·(ε_c − ε_u) (99 ≙ the usual 100).
+    #[cfg(feature = "sds")]
+    #[arg(long, default_value_t = 99.0)]
+    sds_scale: f64,
+    /// Weight of the SDS pixel gradient.
+    #[cfg(feature = "sds")]
+    #[arg(long, default_value_t = 100.0)]
+    sds_weight: f64,
 }
 
 pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
@@ -106,7 +125,19 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     params.guidance = match args.guidance {
         GuidanceArg::Edges => GuidanceKind::Edges,
         GuidanceArg::Tone => GuidanceKind::Tone,
+        #[cfg(feature = "sds")]
+        GuidanceArg::Sds => GuidanceKind::Sds,
     };
+    #[cfg(feature = "sds")]
+    if let (Some(model), Some(prompt)) = (&args.sds_model, &args.prompt) {
+        params.guidance = GuidanceKind::Sds;
+        params.sds = Some(generate::SdsParams {
+            model: model.clone(),
+            prompt: prompt.clone(),
+            scale: args.sds_scale,
+            weight: args.sds_weight,
+        });
+    }
     params.ends = match (&args.fixed_ends, args.horizontal_ends) {
         (Some(v), _) => Ends::Fixed {
             start: DVec2::new(v[0], v[1]),

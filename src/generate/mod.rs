@@ -13,6 +13,8 @@ pub mod optimize;
 pub mod quality;
 pub mod raster;
 pub mod rng;
+#[cfg(feature = "sds")]
+pub mod sds;
 pub mod stipple;
 pub mod target;
 pub mod tour;
@@ -49,6 +51,9 @@ pub enum GenerateError {
     Curve(#[from] CurveError),
     #[error("{0}")]
     Parameter(String),
+    /// The guidance could not be set up (a missing or mismatched model).
+    #[error("{0}")]
+    Guidance(String),
 }
 
 /// What to draw.
@@ -81,6 +86,22 @@ pub enum GuidanceKind {
     Edges,
     /// Multi-scale tone match through the soft rasterizer (fills silhouettes; for comparison).
     Tone,
+    /// Score distillation from a diffusion model ([`GenerateParams::sds`]).
+    #[cfg(feature = "sds")]
+    Sds,
+}
+
+/// The diffusion model and prompt of [`GuidanceKind::Sds`].
+#[cfg(feature = "sds")]
+#[derive(Debug, Clone)]
+pub struct SdsParams {
+    /// Directory exported by `scripts/export_sds.py`.
+    pub model: PathBuf,
+    pub prompt: String,
+    /// Classifier-free guidance scale `s` in `ε_c + s (ε_c − ε_u)`.
+    pub scale: f64,
+    /// Weight of the term's pixel gradient.
+    pub weight: f64,
 }
 
 /// Every generator setting.
@@ -97,6 +118,8 @@ pub struct GenerateParams {
     /// with an alpha channel (clip art with flat colour patches) and 1 otherwise.
     pub interior_weight: Option<f64>,
     pub optimize: OptimizeParams,
+    #[cfg(feature = "sds")]
+    pub sds: Option<SdsParams>,
 }
 
 impl Default for GenerateParams {
@@ -111,6 +134,8 @@ impl Default for GenerateParams {
             coverage: 0.05,
             interior_weight: None,
             optimize: OptimizeParams::default(),
+            #[cfg(feature = "sds")]
+            sds: None,
         }
     }
 }
@@ -235,7 +260,7 @@ pub fn build_guidance(
     target: &Target,
     params: &GenerateParams,
     rng: &mut Rng,
-) -> Box<dyn Guidance> {
+) -> Result<Box<dyn Guidance>, GenerateError> {
     let interior = params.interior_weight.unwrap_or(match target.method {
         SubjectMethod::Alpha => 0.2,
         _ => 1.0,
@@ -265,7 +290,7 @@ pub fn build_guidance(
         (contour, interior),
         rng,
     );
-    match (params.guidance, params.varying_width) {
+    Ok(match (params.guidance, params.varying_width) {
         (GuidanceKind::Edges, false) => Box::new(chamfer),
         // Width follows tone: the chamfer places the line, the tone sets its width.
         (GuidanceKind::Edges, true) => Box::new(Combined(vec![
@@ -273,7 +298,21 @@ pub fn build_guidance(
             Box::new(WidthFromTone::new(target, (0.4, 2.5), 200.0)),
         ])),
         (GuidanceKind::Tone, _) => Box::new(tone),
-    }
+        #[cfg(feature = "sds")]
+        (GuidanceKind::Sds, _) => {
+            let p = params.sds.as_ref().ok_or_else(|| {
+                GenerateError::Parameter("SDS guidance needs --sds-model and --prompt".into())
+            })?;
+            let model = sds::TorchScriptModel::load(&p.model, &p.prompt)
+                .map_err(|e| GenerateError::Guidance(e.to_string()))?;
+            Box::new(RasterGuidance {
+                raster,
+                loss: sds::Sds::new(model, p.scale, params.seed),
+                weight: p.weight,
+                radius: 1.0,
+            })
+        }
+    })
 }
 
 /// Runs the whole pipeline.
@@ -291,7 +330,7 @@ pub fn generate(
         curve = curve.with_uniform_widths(1.0)?;
     }
     let initial = curve.clone();
-    let mut guidance = build_guidance(&target, params, &mut rng);
+    let mut guidance = build_guidance(&target, params, &mut rng)?;
     optimize::optimize(&mut curve, guidance.as_mut(), &params.optimize, |r, c| {
         events(Event::Step(r, c))
     });
@@ -321,6 +360,8 @@ fn parameter_record(p: &GenerateParams, target: &Target) -> BTreeMap<String, ser
     let guidance = match p.guidance {
         GuidanceKind::Edges => "edges",
         GuidanceKind::Tone => "tone",
+        #[cfg(feature = "sds")]
+        GuidanceKind::Sds => "sds",
     };
     [
         ("points", json!(p.points)),
