@@ -266,6 +266,23 @@ fn a_real_settings_dump_is_read() {
     assert!(e.to_string().contains("bad.txt: line 1"), "{e}");
 }
 
+#[test]
+fn a_machines_terminal_capture_is_read() {
+    // A real Grbl 1.1h machine's `$$` with its banner and the command echo.
+    let path = Path::new("fixtures/grbl-1.1h-terminal-capture.txt");
+    let mut s = settings();
+    s.apply_dump(&std::fs::read_to_string(path).unwrap(), path)
+        .unwrap();
+    assert_eq!(s.max_rate_mm_min.x, 1000.0);
+    assert_eq!(s.max_rate_mm_min.y, 800.0);
+    assert_eq!(s.acceleration_mm_s2.x, 10.0);
+    assert!(!s.laser_mode);
+    // With 10 mm/s² a 100 mm move at 600 mm/min (10 mm/s) accelerates for 1 s each end:
+    // 5 mm + 5 mm, 90 mm at cruise (9 s), 11 s in all.
+    let e = estimate("G21 G90\nG1 X100 F600\n", &s, None).unwrap();
+    assert!((e.total_seconds - 11.0).abs() < 1e-9, "{}", e.total_seconds);
+}
+
 proptest! {
     #[test]
     fn parser_never_panics_on_bytes(bytes in prop::collection::vec(any::<u8>(), 0..120)) {

@@ -363,7 +363,7 @@ fn parameter_record(p: &GenerateParams, target: &Target) -> BTreeMap<String, ser
         #[cfg(feature = "sds")]
         GuidanceKind::Sds => "sds",
     };
-    [
+    let record = [
         ("points", json!(p.points)),
         ("ends", ends),
         ("varying_width", json!(p.varying_width)),
@@ -379,6 +379,13 @@ fn parameter_record(p: &GenerateParams, target: &Target) -> BTreeMap<String, ser
         ("sparsity", json!(o.sparsity)),
     ]
     .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect()
+    .map(|(k, v)| (k.to_string(), v));
+    #[cfg(feature = "sds")]
+    let record = record.chain(p.sds.iter().map(|s| {
+        (
+            "sds".to_string(),
+            json!({"prompt": s.prompt, "scale": s.scale, "weight": s.weight}),
+        )
+    }));
+    record.collect()
 }

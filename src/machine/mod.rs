@@ -380,12 +380,18 @@ pub struct DumpError {
 }
 
 impl GrblSettings {
-    /// Applies a `$$` dump as GRBL prints it (`$110=500.000`, one per line; `ok`, blank lines
-    /// and `[…]` messages are skipped). Settings that do not shape motion are ignored.
+    /// Applies a `$$` dump as GRBL prints it (`$110=500.000`, one per line; `ok`, blank lines,
+    /// `[…]` messages, the banner and the `$$` echo of a terminal capture are skipped). Settings that do not shape motion are ignored.
     pub fn apply_dump(&mut self, text: &str, path: &Path) -> Result<(), DumpError> {
         for (i, raw) in text.lines().enumerate() {
             let line = raw.trim();
-            if line.is_empty() || line == "ok" || line.starts_with('[') {
+            // A terminal capture also holds the banner and the `$$` command itself.
+            if line.is_empty()
+                || line == "ok"
+                || line == "$$"
+                || line.starts_with('[')
+                || line.starts_with("Grbl ")
+            {
                 continue;
             }
             let fail = |message: String| DumpError {
