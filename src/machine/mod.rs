@@ -51,6 +51,14 @@ impl std::fmt::Display for Kind {
     }
 }
 
+impl Kind {
+    /// "a laser", "an embroidery", "a wire", for messages.
+    pub fn with_article(self) -> String {
+        let article = if self == Kind::Embroidery { "an" } else { "a" };
+        format!("{article} {self}")
+    }
+}
+
 /// The corner of the bed where the machine's (0, 0) is, seen from above with the front at the
 /// bottom.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -327,7 +335,11 @@ impl Profile {
             Err(ProfileError::Field {
                 path: PathBuf::from(&self.name),
                 field: "kind".into(),
-                message: format!("this command needs a {kind} profile, not a {}", self.kind),
+                message: format!(
+                    "this command needs {} profile, not {}",
+                    kind.with_article(),
+                    self.kind.with_article()
+                ),
             })
         }
     }
