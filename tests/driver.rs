@@ -380,6 +380,7 @@ async fn the_machine_settings_win_over_the_profile_with_a_notice() {
         .await
         .unwrap();
     assert_eq!(machine.settings.max_rate_mm_min.x, 6000.0);
+    assert_eq!(machine.version, "1.1h.20190830");
     assert_eq!(notices.len(), 1, "{notices:?}");
     assert!(notices[0].contains("$110"), "{notices:?}");
 }

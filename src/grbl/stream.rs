@@ -326,6 +326,19 @@ impl<'a> Driver<'a> {
         if laser_job && !settings.laser_mode && !self.options.allow_no_laser_mode {
             return Err(StreamError::NoLaserMode);
         }
+        // `$I` names the build even when no banner came (the controller was already running).
+        let version = match self.command("$I").await {
+            Ok(lines) => lines
+                .iter()
+                .find_map(|r| match r {
+                    Response::Message { kind, text } if kind == "VER" => {
+                        text.split(':').next().map(str::to_string)
+                    }
+                    _ => None,
+                })
+                .unwrap_or(version),
+            Err(_) => version,
+        };
         Ok(Machine { version, settings })
     }
 
@@ -342,7 +355,7 @@ impl<'a> Driver<'a> {
                 }
                 match self.receive(TICK).await.map_err(StreamError::Port)? {
                     Some(Response::Banner { version }) => return Ok(version),
-                    Some(Response::Status(_)) => return Ok(String::from("(running)")),
+                    Some(Response::Status(_)) => return Ok(String::from("unknown version")),
                     _ => {}
                 }
             }
