@@ -432,6 +432,32 @@ fn pyembroidery_reads_every_file_as_planned() {
                 file.display()
             );
         }
+        if !is_pes {
+            // The DST header's extents (Tajima: y up, about the start) match what pyembroidery
+            // read, and ST counts the records with the end.
+            let header = std::fs::read(file).unwrap()[..512].to_vec();
+            let text = String::from_utf8_lossy(&header);
+            let field = |name: &str| -> i64 {
+                let at = text.find(name).unwrap() + name.len();
+                text[at..at + 7]
+                    .split('\r')
+                    .next()
+                    .unwrap()
+                    .trim()
+                    .replace(' ', "")
+                    .parse()
+                    .unwrap()
+            };
+            let xs = body.iter().map(|r| r.0 - ox);
+            let ys = body.iter().map(|r| r.1 - oy);
+            let (max_x, min_x) = (xs.clone().max().unwrap(), xs.min().unwrap());
+            let (max_y, min_y) = (ys.clone().max().unwrap(), ys.min().unwrap());
+            assert_eq!(field("+X:"), max_x, "{}", file.display());
+            assert_eq!(field("-X:"), -min_x, "{}", file.display());
+            assert_eq!(field("+Y:"), -min_y, "{}", file.display());
+            assert_eq!(field("-Y:"), max_y, "{}", file.display());
+            assert_eq!(field("ST:"), body.len() as i64 + 1, "{}", file.display());
+        }
         if is_pes {
             // Thread 5 of the Brother chart is red.
             assert_eq!(entry["threads"][0], "#ed171f", "{}", file.display());
