@@ -45,7 +45,7 @@ pub fn estimate(
     settings: &GrblSettings,
     baud: Option<u32>,
 ) -> Result<Estimate, ProgramError> {
-    timeline(text, settings, baud).map(|(e, _)| e)
+    analyse(text, settings, baud, false).map(|(e, _)| e)
 }
 
 /// The estimate and, for each line of `text`, the machine time at which its work is done
@@ -54,6 +54,17 @@ pub fn timeline(
     text: &str,
     settings: &GrblSettings,
     baud: Option<u32>,
+) -> Result<(Estimate, Vec<f64>), ProgramError> {
+    analyse(text, settings, baud, true)
+}
+
+/// The estimate, and with `record` the per-line timeline (left empty otherwise: the plain
+/// estimate is the hot loop and keeps no per-line state).
+fn analyse(
+    text: &str,
+    settings: &GrblSettings,
+    baud: Option<u32>,
+    record: bool,
 ) -> Result<(Estimate, Vec<f64>), ProgramError> {
     let mut state = MachineState::new(settings.arc_tolerance_mm);
     let bytes_per_second = baud.map(|b| b as f64 / 10.0);
@@ -81,7 +92,7 @@ pub fn timeline(
             }));
         }
     }
-    let (totals, mut done) = run(&items, lines, Limits::from_grbl(settings));
+    let (totals, mut done) = run(&items, record.then_some(lines), Limits::from_grbl(settings));
     // Lines without work (comments, modal settings) are done when the line before them is.
     for i in 1..done.len() {
         done[i] = done[i].max(done[i - 1]);
@@ -104,11 +115,12 @@ pub fn timeline(
 }
 
 /// Executes the items: the planner takes every move that has arrived (up to its 15 blocks),
-/// runs the head block, and waits for the link when it has nothing to run. Also returns when
-/// each of the `lines` lines finished.
-fn run(items: &[Item], lines: usize, limits: Limits) -> (Totals, Vec<f64>) {
+/// runs the head block, and waits for the link when it has nothing to run. With `lines`, also
+/// returns when each of them finished.
+fn run(items: &[Item], lines: Option<usize>, limits: Limits) -> (Totals, Vec<f64>) {
     let mut planner = Planner::new(limits);
-    let mut done = vec![0.0f64; lines];
+    let record = lines.is_some();
+    let mut done = vec![0.0f64; lines.unwrap_or(0)];
     // The line of each block in the planner, in order.
     let mut queued = VecDeque::new();
     let mut clock = 0.0;
@@ -118,8 +130,7 @@ fn run(items: &[Item], lines: usize, limits: Limits) -> (Totals, Vec<f64>) {
             let line = items[next].line;
             match &items[next].action {
                 Action::Move(m) => {
-                    if !Planner::is_negligible(m) {
-                        planner.push(*m);
+                    if planner.push(*m) && record {
                         queued.push_back(line);
                     }
                 }
@@ -131,7 +142,9 @@ fn run(items: &[Item], lines: usize, limits: Limits) -> (Totals, Vec<f64>) {
                     clock += dwell_seconds;
                 }
             }
-            done[line] = done[line].max(clock);
+            if record {
+                done[line] = done[line].max(clock);
+            }
             next += 1;
         }
         if planner.is_empty() {

@@ -6,7 +6,7 @@
 //! mirrors x. `at` is where the drawing's lower-left corner (as seen on the bed, front at the
 //! bottom) goes; by default it sits `margin` from the origin corner's edges.
 
-use glam::DVec2;
+use glam::{DVec2, DVec3};
 use kurbo::{Affine, BezPath, Shape};
 
 use crate::curve::Fitter;
@@ -133,6 +133,20 @@ pub fn distance_to_segment(q: DVec2, a: DVec2, b: DVec2) -> f64 {
     }
     let t = ((q - a).dot(ab) / len2).clamp(0.0, 1.0);
     q.distance(a + t * ab)
+}
+
+/// Distance between two machine positions (X, Y, Z in mm).
+pub fn distance_3d(a: [f64; 3], b: [f64; 3]) -> f64 {
+    DVec3::from(a).distance(DVec3::from(b))
+}
+
+/// 3-D twin of [`distance_to_segment`], for G-code paths (passes with a Z step-down retrace
+/// the same XY).
+pub fn distance_to_segment_3d(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let (p, a, b) = (DVec3::from(p), DVec3::from(a), DVec3::from(b));
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-24)).clamp(0.0, 1.0);
+    p.distance(a + t * ab)
 }
 
 /// The path as a polyline within `tolerance` (kurbo's flattening), repeated points dropped.

@@ -154,11 +154,12 @@ fn dry_run_prints_the_estimate_without_a_port() {
     assert!(stdout.contains("total"), "{stdout}");
 }
 
-#[test]
-fn stream_refuses_a_line_grbl_would_reject_before_opening_the_port() {
+/// `sld stream` on `gcode` with a port that does not exist: it must fail (exit 1) on the job
+/// itself, before it opens the port. Returns the message.
+fn stream_refused(name: &str, gcode: &str) -> String {
     let dir = tempfile::tempdir().unwrap();
-    let job = dir.path().join("bad.gcode");
-    std::fs::write(&job, "G21 G90\nM4 S100\nG1 X10 Y10 F1000\nG1 X20 Q5\nM5\n").unwrap();
+    let job = dir.path().join(name);
+    std::fs::write(&job, gcode).unwrap();
     let out = sld(&[
         "stream",
         job.to_str().unwrap(),
@@ -168,26 +169,22 @@ fn stream_refuses_a_line_grbl_would_reject_before_opening_the_port() {
         "/dev/nonexistent-port",
     ]);
     assert_eq!(out.status.code(), Some(1));
-    let err = text(&out.stderr);
+    text(&out.stderr)
+}
+
+#[test]
+fn stream_refuses_a_line_grbl_would_reject_before_opening_the_port() {
+    let err = stream_refused(
+        "bad.gcode",
+        "G21 G90\nM4 S100\nG1 X10 Y10 F1000\nG1 X20 Q5\nM5\n",
+    );
     assert!(err.contains("bad.gcode: line 4"), "{err}");
     assert!(err.contains("error:20"), "{err}");
 }
 
 #[test]
 fn stream_refuses_a_job_off_the_bed() {
-    let dir = tempfile::tempdir().unwrap();
-    let job = dir.path().join("big.gcode");
-    std::fs::write(&job, "G21 G90\nM4 S100\nG1 X500 Y10 F1000\nM5\n").unwrap();
-    let out = sld(&[
-        "stream",
-        job.to_str().unwrap(),
-        "--machine",
-        "ortur-lm2-pro",
-        "--port",
-        "/dev/nonexistent-port",
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    let err = text(&out.stderr);
+    let err = stream_refused("big.gcode", "G21 G90\nM4 S100\nG1 X500 Y10 F1000\nM5\n");
     assert!(err.contains("100.000 mm past X400"), "{err}");
 }
 

@@ -169,11 +169,7 @@ impl EmbroideryArgs {
 /// Reads a `.dst` or `.pes` file.
 pub fn read_stitch_file(path: &Path) -> anyhow::Result<Pattern> {
     let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let ext = path
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
-    let result = match ext.as_str() {
+    let result = match extension(path).as_str() {
         "dst" => dst::read(&bytes),
         "pes" => pes::read(&bytes),
         _ => bail!("{}: not a .dst or .pes file", path.display()),
@@ -182,8 +178,13 @@ pub fn read_stitch_file(path: &Path) -> anyhow::Result<Pattern> {
 }
 
 pub fn is_stitch_file(path: &Path) -> bool {
+    matches!(extension(path).as_str(), "dst" | "pes")
+}
+
+fn extension(path: &Path) -> String {
     path.extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("dst") || e.eq_ignore_ascii_case("pes"))
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default()
 }
 
 /// A PNG of the stitches, its longest side `size` pixels.

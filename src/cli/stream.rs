@@ -173,7 +173,7 @@ fn stream(
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(async {
+    runtime.block_on(async move {
         let port = tokio_serial::new(port_name, baud)
             .timeout(Duration::from_millis(100))
             .open_native_async()
@@ -188,7 +188,7 @@ fn stream(
             .connect(&profile_settings, job.uses_laser, &mut events)
             .await?;
         // The machine's own settings time the job.
-        let mut job = Job::from_gcode(text, source, &machine.settings, profile.bed.as_ref())?;
+        let mut job = job;
         if let Some(from) = args.from_line {
             let index = job
                 .lines
@@ -196,6 +196,8 @@ fn stream(
                 .position(|l| l.source >= from)
                 .with_context(|| format!("--from-line {from}: the job has no such line"))?;
             job = job.resume_from(index, &machine.settings);
+        } else {
+            job.retime(&machine.settings);
         }
         if options.check_first {
             bar.set_message("check mode ($C)");

@@ -295,7 +295,7 @@ impl MachineState {
         match self.motion {
             Motion::Rapid => self.straight(target, None, out),
             Motion::Linear => {
-                let d = dist(self.position, target);
+                let d = crate::geom::distance_3d(self.position, target);
                 let feed = self.feed_for(d)?;
                 self.straight(target, Some(feed), out);
             }
@@ -404,8 +404,4 @@ impl MachineState {
         self.straight(target, Some(feed_total), out);
         Ok(())
     }
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }

@@ -10,6 +10,14 @@ pub const PLANNER_BLOCKS: usize = 15;
 /// GRBL's MINIMUM_JUNCTION_SPEED (mm/min), zero by default.
 const MIN_JUNCTION_SPEED: f64 = 0.0;
 
+/// Moves shorter than this (mm) are not planned.
+const MIN_MOVE_MM: f64 = 1e-6;
+
+fn move_length(m: &Move) -> f64 {
+    let d = m.delta;
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+}
+
 /// The machine limits the planner obeys (mm/s and mm/s²).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
@@ -129,18 +137,17 @@ impl Planner {
 
     /// Whether GRBL's planner would drop a move this short (it plans no zero-length block).
     pub fn is_negligible(m: &Move) -> bool {
-        let d = m.delta;
-        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() < 1e-6
+        move_length(m) < MIN_MOVE_MM
     }
 
-    /// Adds a move (GRBL's `plan_buffer_line`) and replans; zero-length moves are dropped
-    /// (see [`Planner::is_negligible`]).
-    pub fn push(&mut self, m: Move) {
-        if Self::is_negligible(&m) {
-            return;
+    /// Adds a move (GRBL's `plan_buffer_line`) and replans. Returns whether it was queued:
+    /// zero-length moves are dropped (see [`Planner::is_negligible`]).
+    pub fn push(&mut self, m: Move) -> bool {
+        let length = move_length(&m);
+        if length < MIN_MOVE_MM {
+            return false;
         }
         let d = m.delta;
-        let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         let unit = [d[0] / length, d[1] / length, d[2] / length];
         let acceleration = Limits::along(&self.limits.acceleration, &unit);
         let max_rate = Limits::along(&self.limits.max_rate, &unit);
@@ -179,6 +186,7 @@ impl Planner {
         self.previous_unit = Some(unit);
         self.previous_nominal = nominal_speed;
         self.recalculate();
+        true
     }
 
     /// Backward pass from a stop at the end of the buffer, then a forward pass from the head,

@@ -15,6 +15,7 @@ use crate::decimal::fixed3;
 use crate::gcode::interpret::{Action, MachineState};
 use crate::gcode::parse::{Line, parse_line};
 use crate::gcode::planner::{Limits, Move, PLANNER_BLOCKS, Planner};
+use crate::geom::distance_3d;
 use crate::machine::GrblSettings;
 
 /// What the controller says after a reset.
@@ -141,6 +142,13 @@ struct Running {
     segment: Segment,
     duration: f64,
     elapsed: f64,
+}
+
+impl Running {
+    /// The block's mean speed, mm/s.
+    fn speed(&self) -> f64 {
+        distance_3d(self.segment.start, self.segment.end) / self.duration.max(1e-9)
+    }
 }
 
 /// The answer a line gets once all its moves are in the planner.
@@ -378,9 +386,7 @@ impl Device {
             b'?' => self.status_requested = true,
             b'!' => {
                 if self.state == DeviceState::Run {
-                    let speed = self.running.map_or(0.0, |r| {
-                        distance(r.segment.start, r.segment.end) / r.duration.max(1e-9)
-                    });
+                    let speed = self.running.map_or(0.0, |r| r.speed());
                     let accel = self.config.settings.acceleration_mm_s2.x.max(1e-3);
                     self.decel_left = speed / accel;
                     self.state = DeviceState::Hold(1);
@@ -641,9 +647,7 @@ impl Device {
         self.record.reports += 1;
         let [x, y, z] = self.position;
         let blocks = PLANNER_BLOCKS - self.planner.len() - usize::from(self.running.is_some());
-        let feed = self.running.map_or(0.0, |r| {
-            60.0 * distance(r.segment.start, r.segment.end) / r.duration.max(1e-9)
-        });
+        let feed = self.running.map_or(0.0, |r| 60.0 * r.speed());
         let power = if self.laser_on() {
             self.parser.power
         } else {
@@ -853,10 +857,6 @@ fn setting_text(key: u32, v: f64) -> String {
     } else {
         format!("{v:.3}")
     }
-}
-
-fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 #[cfg(test)]

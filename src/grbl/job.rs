@@ -5,12 +5,11 @@
 
 use std::path::Path;
 
-use glam::DVec3;
-
 use crate::estimate;
 use crate::gcode::interpret::{Action, MachineState, Spindle};
 use crate::gcode::parse::{Line, LineError, compact, parse_line};
 use crate::gcode::planner::{PLANNER_BLOCKS, Planner};
+use crate::geom::{distance_3d, distance_to_segment_3d};
 use crate::machine::{Bed, GrblSettings};
 
 /// How far a reported position may sit from the programmed path: GRBL reports whole steps
@@ -142,12 +141,13 @@ impl Job {
             total_seconds: 0.0,
             uses_laser,
         };
-        job.time(settings);
+        job.retime(settings);
         Ok(job)
     }
 
-    /// Fills in the estimator's finishing times.
-    fn time(&mut self, settings: &GrblSettings) {
+    /// Fills in the estimator's finishing times for a machine with `settings` (the machine's
+    /// own, once the driver has read its `$$`).
+    pub fn retime(&mut self, settings: &GrblSettings) {
         let text = self.text();
         // Every line was checked above: the estimator cannot fail on it.
         if let Ok((e, done)) = estimate::timeline(&text, settings, Some(settings.baud)) {
@@ -198,7 +198,7 @@ impl Job {
             total_seconds: 0.0,
             uses_laser: self.uses_laser,
         };
-        job.time(settings);
+        job.retime(settings);
         job
     }
 
@@ -226,8 +226,8 @@ impl Job {
             }
             let on_path = path
                 .windows(2)
-                .any(|w| distance_to_segment(p, w[0], w[1]) <= POSITION_TOLERANCE_MM);
-            let at_end = distance(p, *path.last().expect("path")) <= POSITION_TOLERANCE_MM;
+                .any(|w| distance_to_segment_3d(p, w[0], w[1]) <= POSITION_TOLERANCE_MM);
+            let at_end = distance_3d(p, *path.last().expect("path")) <= POSITION_TOLERANCE_MM;
             if on_path && !at_end {
                 return i;
             }
@@ -240,7 +240,7 @@ impl Job {
                 self.lines[i]
                     .path
                     .last()
-                    .is_some_and(|e| distance(p, *e) <= POSITION_TOLERANCE_MM)
+                    .is_some_and(|e| distance_3d(p, *e) <= POSITION_TOLERANCE_MM)
             })
             .map_or(window, |i| i + 1)
     }
@@ -287,16 +287,4 @@ fn check_bed(name: &str, bed: &Bed, lo: [f64; 3], hi: [f64; 3]) -> Result<(), Jo
             detail: over.join(", "),
         })
     }
-}
-
-fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
-    DVec3::from_array(a).distance(DVec3::from_array(b))
-}
-
-/// 3-D twin of [`crate::geom::distance_to_segment`] (passes with a Z step-down retrace XY).
-fn distance_to_segment(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
-    let (p, a, b) = (DVec3::from(p), DVec3::from(a), DVec3::from(b));
-    let ab = b - a;
-    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-24)).clamp(0.0, 1.0);
-    p.distance(a + t * ab)
 }

@@ -403,14 +403,9 @@ impl<'a> Driver<'a> {
         self.options = saved;
         // Leaving check mode resets GRBL: its banner follows the ok.
         self.command("$C").await?;
-        let deadline = Instant::now() + self.options.hello_wait;
-        while Instant::now() < deadline {
-            if let Some(Response::Banner { .. }) =
-                self.receive(TICK).await.map_err(StreamError::Port)?
-            {
-                break;
-            }
-        }
+        self.await_banner(self.options.hello_wait)
+            .await
+            .map_err(StreamError::Port)?;
         match result {
             Ok(summary) if summary.errors.is_empty() => Ok(()),
             Ok(summary) => Err(StreamError::CheckFailed(summary.errors)),
@@ -685,15 +680,21 @@ impl<'a> Driver<'a> {
         if self.link.write(&[0x18]).await.is_err() {
             return false;
         }
-        let deadline = Instant::now() + Duration::from_secs(3);
+        self.await_banner(Duration::from_secs(3))
+            .await
+            .unwrap_or(false)
+    }
+
+    /// Reads until the controller's banner (a reset finished) or `wait` passes; returns
+    /// whether the banner came.
+    async fn await_banner(&mut self, wait: Duration) -> Result<bool, String> {
+        let deadline = Instant::now() + wait;
         while Instant::now() < deadline {
-            match self.receive(TICK).await {
-                Err(_) => return false,
-                Ok(Some(Response::Banner { .. })) => return true,
-                _ => {}
+            if let Some(Response::Banner { .. }) = self.receive(TICK).await? {
+                return Ok(true);
             }
         }
-        false
+        Ok(false)
     }
 
     fn progress(

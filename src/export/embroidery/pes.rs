@@ -31,9 +31,8 @@ fn string16(out: &mut Vec<u8>, s: &str) {
     out.extend_from_slice(s.as_bytes());
 }
 
-/// Why a design cannot be written as PES.
-pub fn check(pattern: &Pattern) -> Result<(), String> {
-    let p = pattern.from_origin();
+/// Why a design (its first record at the origin) cannot be written as PES.
+fn check(p: &Pattern) -> Result<(), String> {
     let (min_x, min_y, max_x, max_y) = p.extents();
     if -min_x > PEC_LONG_MAX || -min_y > PEC_LONG_MAX {
         return Err(format!(
@@ -101,8 +100,8 @@ fn header_v6(out: &mut Vec<u8>, large: bool, label: &str, thread: u8) {
 
 /// The PES file. `hoop_mm` picks the PES hoop code (100 × 100 or 130 × 180).
 pub fn write(pattern: &Pattern, hoop_mm: [f64; 2], version: Version) -> Result<Vec<u8>, String> {
-    check(pattern)?;
     let p = pattern.from_origin();
+    check(&p)?;
     let (min_x, min_y, max_x, max_y) = p.extents();
     let (w, h) = (max_x - min_x, max_y - min_y);
     let thread = p.threads.first().copied().unwrap_or(20);

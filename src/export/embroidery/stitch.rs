@@ -1,9 +1,8 @@
 //! Stitches along one centreline: running, bean and satin (with underlay), tie-in and tie-off,
 //! all in one uninterrupted path.
 //!
-//! Arc-length positions come from lyon's path measurements, which also interpolate the
-//! stroke's width stored as a path attribute; corners and curvature come from the dense
-//! centreline itself.
+//! Positions, corners and curvature come from the dense centreline (in f64, by arc length);
+//! lyon's path measurements interpolate the stroke's width, stored as a path attribute.
 
 use glam::DVec2;
 use lyon_algorithms::measure::{PathMeasurements, PathSampler, SampleType};
@@ -172,16 +171,10 @@ impl Line {
         self.s.partition_point(|&x| x <= d).saturating_sub(1)
     }
 
-    /// Position and width at arc length `d` (exact on the polyline; lyon works in f32, so the
-    /// position is taken from the polyline itself).
-    fn at(&self, sampler: &mut PathSampler<'_, Path, Path>, d: f64) -> (DVec2, f64) {
-        let d = d.clamp(0.0, self.length());
-        let i = self.index_at(d).min(self.points.len() - 2);
-        let f = ((d - self.s[i]) / (self.s[i + 1] - self.s[i]).max(1e-12)).clamp(0.0, 1.0);
-        let p = self.points[i].lerp(self.points[i + 1], f);
-        let mut sample = sampler.sample(d as f32);
-        let w = f64::from(sample.attributes()[0]);
-        (p, w)
+    /// The stroke width at arc length `d`, interpolated by lyon along the path.
+    fn width_at(&self, sampler: &mut PathSampler<'_, Path, Path>, d: f64) -> f64 {
+        let mut sample = sampler.sample(d.clamp(0.0, self.length()) as f32);
+        f64::from(sample.attributes()[0])
     }
 
     /// Unit tangent at arc length `d`, from the chord over ±0.25 mm.
@@ -374,7 +367,7 @@ fn satin(line: &Line, options: &StitchOptions) -> Vec<DVec2> {
     for k in 0..=n {
         let d = (k as f64 * step).min(l);
         let side = if k % 2 == 0 { 1.0 } else { -1.0 };
-        let (_, w) = line.at(&mut sampler, d);
+        let w = line.width_at(&mut sampler, d);
         let half = 0.5 * w + options.pull_compensation_mm;
         let (mut p, inner, radius) = rail(line, d, side, half);
         // The inner rail advances spacing · (1 − half/r): when that is under half the
@@ -399,7 +392,7 @@ fn underlay(line: &Line, options: &StitchOptions) -> Vec<DVec2> {
         ..options.clone()
     };
     let mut sampler = line.sampler();
-    let mut half_at = |d: f64| (0.5 * line.at(&mut sampler, d).1 - UNDERLAY_INSET_MM).max(0.0);
+    let mut half_at = |d: f64| (0.5 * line.width_at(&mut sampler, d) - UNDERLAY_INSET_MM).max(0.0);
     match options.underlay {
         Underlay::None => Vec::new(),
         Underlay::Center => {
