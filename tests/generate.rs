@@ -6,7 +6,7 @@ use std::path::Path;
 use glam::DVec2;
 use sld::curve::{CurveGradient, SampleBasis, Urbs};
 use sld::generate::field::Field;
-use sld::generate::guidance::{EdgeChamfer, Guidance};
+use sld::generate::guidance::{EdgeChamfer, EdgeWeights, Guidance};
 use sld::generate::optimize::{self, OptimizeParams};
 use sld::generate::raster::{SoftRaster, tone_loss};
 use sld::generate::rng::Rng;
@@ -205,7 +205,17 @@ fn full_loss_gradient_matches_finite_differences_on_curve_parameters() {
         ..OptimizeParams::default()
     };
     let basis = SampleBasis::new(curve.len(), params.samples);
-    let mut guidance = EdgeChamfer::new(&target, 0.1, 0.05, (3.0, 1.0), &mut rng);
+    let mut guidance = EdgeChamfer::new(
+        &target,
+        0.1,
+        0.05,
+        EdgeWeights {
+            contour: 3.0,
+            interior: 1.0,
+            line: 1.0,
+        },
+        &mut rng,
+    );
     let step = 50;
     let (_, grad) = optimize::loss_and_gradient(&curve, &basis, &mut guidance, &params, step);
     let total = |c: &Urbs, g: &mut dyn Guidance| {
@@ -330,7 +340,7 @@ fn blank_and_corrupt_images_are_clear_errors() {
 fn stipple_points_cover_the_mask() {
     let t = horse();
     let mut rng = Rng::new(4);
-    let pts = stipple::stipple(&t.mask, 512, 512, 200, 25, &mut rng);
+    let pts = stipple::stipple(&t.stipple_density(), 512, 512, 200, 25, &mut rng);
     assert_eq!(pts.len(), 200);
     for p in &pts {
         assert!(
@@ -544,6 +554,76 @@ fn a_photo_like_ball_is_drawn_as_its_outline() {
         .map(|&p| (d.source.to_source(p).distance(DVec2::new(210.0, 150.0)) - 80.0).abs())
         .fold(0.0, f64::max);
     assert!(worst < 12.0, "curve strays {worst} px from the rim");
+}
+
+/// Eye centres in chelsea.png's pixels, and a radius that holds each eye's rim.
+const CHELSEA_EYES: [(f64, f64); 2] = [(170.0, 112.0), (318.0, 135.0)];
+const EYE_RADIUS: f64 = 40.0;
+
+/// A photo is drawn by its dark lines: chelsea's edge map is the cat's eyes, nose and stripes
+/// (not fur), the initial points gather on them, and the default drawing runs along both eyes'
+/// rims.
+#[test]
+fn a_photo_is_drawn_along_its_features() {
+    let path = Path::new("fixtures/chelsea.png");
+    let t = Target::from_file(path).unwrap();
+    let near_eye = |p: DVec2| {
+        let q = t.frame.to_source(p);
+        CHELSEA_EYES
+            .iter()
+            .position(|&(x, y)| q.distance(DVec2::new(x, y)) < EYE_RADIUS)
+    };
+    let edges = t.edge_pixels();
+    // No Canny steps in a photo's interior: its texture would be a meander of strokes.
+    assert!(edges.iter().all(|(_, e)| *e != Edge::Interior));
+    for eye in 0..2 {
+        let rim = edges
+            .iter()
+            .filter(|(p, e)| *e == Edge::Line && near_eye(*p) == Some(eye))
+            .count();
+        assert!(rim > 60, "eye {eye}: {rim} line pixels");
+    }
+    // Weighted stippling: the initial points lie on the lines, uniform ones would not.
+    let density = t.stipple_density();
+    let mut rng = Rng::new(5);
+    let on_edges = stipple::stipple(&density, 512, 512, 385, 25, &mut rng);
+    let flat: Vec<f64> = t.mask.iter().map(|&m| f64::from(u8::from(m))).collect();
+    let uniform = stipple::stipple(&flat, 512, 512, 385, 25, &mut rng);
+    let share_on_lines = |pts: &[DVec2]| {
+        let on = pts
+            .iter()
+            .filter(|&&p| t.edge_distance.sample(p) < 6.0)
+            .count();
+        on as f64 / pts.len() as f64
+    };
+    let (weighted, plain) = (share_on_lines(&on_edges), share_on_lines(&uniform));
+    eprintln!("points within 6 px of an edge: weighted {weighted:.2}, uniform {plain:.2}");
+    assert!(
+        weighted > 0.3 && weighted > 3.0 * plain,
+        "points within 6 px of an edge: weighted {weighted:.2}, uniform {plain:.2}"
+    );
+
+    let g = generate::generate(
+        &Source::Image(path.into()),
+        &GenerateParams::default(),
+        |_| {},
+    )
+    .unwrap();
+    let samples = g.drawing.curve.sample(4000);
+    for eye in 0..2 {
+        let rim: Vec<DVec2> = edges
+            .iter()
+            .filter(|(p, e)| *e == Edge::Line && near_eye(*p) == Some(eye))
+            .map(|(p, _)| *p)
+            .collect();
+        let traced = rim
+            .iter()
+            .filter(|&&q| samples.iter().any(|s| s.distance(q) < 4.0))
+            .count();
+        let share = traced as f64 / rim.len() as f64;
+        eprintln!("eye {eye}: {share:.2} of its rim traced");
+        assert!(share > 0.6, "eye {eye}: {share:.2} of its rim traced");
+    }
 }
 
 #[test]

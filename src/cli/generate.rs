@@ -57,7 +57,7 @@ pub struct Args {
     /// Shortening weight λ_short (0.1).
     #[arg(long)]
     shortening: Option<f64>,
-    /// Final λ_sparse of the linear ramp (2000; 1000 with --text).
+    /// Final λ_sparse of the linear ramp (1000; 300 for photos).
     #[arg(long)]
     sparsity: Option<f64>,
     /// Guidance term.
@@ -118,8 +118,8 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     if let Some(v) = args.shortening {
         o.shortening = v;
     }
-    if let Some(v) = args.sparsity {
-        o.sparsity = v;
+    if args.sparsity.is_some() {
+        params.sparsity = args.sparsity;
     }
     params.varying_width = args.varying_width;
     params.guidance = match args.guidance {

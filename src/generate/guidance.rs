@@ -47,17 +47,25 @@ pub struct EdgeChamfer {
     pub coverage: f64,
 }
 
+/// Coverage weight of each kind of edge pixel.
+#[derive(Debug, Clone, Copy)]
+pub struct EdgeWeights {
+    pub contour: f64,
+    pub interior: f64,
+    pub line: f64,
+}
+
 /// Edge pixels sampled for the coverage term.
 pub const COVERAGE_SAMPLES: usize = 1500;
 
 impl EdgeChamfer {
-    /// Samples `COVERAGE_SAMPLES` edge pixels with weights `|E|/K × (contour or interior
-    /// weight)`.
+    /// Samples `COVERAGE_SAMPLES` edge pixels with weights `|E|/K × (the weight of the
+    /// pixel's kind)`.
     pub fn new(
         target: &Target,
         attraction: f64,
         coverage: f64,
-        (contour_weight, interior_weight): (f64, f64),
+        weights: EdgeWeights,
         rng: &mut Rng,
     ) -> Self {
         let edges = target.edge_pixels();
@@ -73,10 +81,10 @@ impl EdgeChamfer {
             .iter()
             .map(|&i| {
                 let (p, kind) = edges[i];
-                let w = if kind == Edge::Contour {
-                    contour_weight
-                } else {
-                    interior_weight
+                let w = match kind {
+                    Edge::Contour => weights.contour,
+                    Edge::Line => weights.line,
+                    Edge::Interior | Edge::None => weights.interior,
                 };
                 (p, base * w)
             })

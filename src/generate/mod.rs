@@ -28,7 +28,9 @@ use sha2::{Digest, Sha256};
 
 use crate::curve::{CurveError, Urbs};
 use crate::drawing::{Drawing, Provenance};
-use guidance::{Combined, EdgeChamfer, Guidance, RasterGuidance, ToneMatch, WidthFromTone};
+use guidance::{
+    Combined, EdgeChamfer, EdgeWeights, Guidance, RasterGuidance, ToneMatch, WidthFromTone,
+};
 use optimize::{OptimizeParams, StepReport};
 use raster::SoftRaster;
 use rng::Rng;
@@ -117,6 +119,9 @@ pub struct GenerateParams {
     /// Coverage weight of interior edges (contour edges weigh 3); `None` picks 0.2 for images
     /// with an alpha channel (clip art with flat colour patches) and 1 otherwise.
     pub interior_weight: Option<f64>,
+    /// Final λ_sparse; `None` picks [`PHOTO_SPARSITY`] for photos and `optimize.sparsity`
+    /// (1000) for everything else.
+    pub sparsity: Option<f64>,
     pub optimize: OptimizeParams,
     #[cfg(feature = "sds")]
     pub sds: Option<SdsParams>,
@@ -133,6 +138,7 @@ impl Default for GenerateParams {
             attraction: 0.1,
             coverage: 0.05,
             interior_weight: None,
+            sparsity: None,
             optimize: OptimizeParams::default(),
             #[cfg(feature = "sds")]
             sds: None,
@@ -140,7 +146,25 @@ impl Default for GenerateParams {
     }
 }
 
+/// Final λ_sparse for photos. Their edge maps are thin dark lines, which hold the weights
+/// less than a clip-art outline does: at the default 1000, chelsea.png kept 43–47 of 385
+/// points and lost its eyes; at 300 it keeps 64–82 and draws them.
+pub const PHOTO_SPARSITY: f64 = 300.0;
+
 impl GenerateParams {
+    /// The optimizer's settings for a target, with the sparsity resolved.
+    pub fn optimize_for(&self, target: &Target) -> OptimizeParams {
+        let photo = target.method == SubjectMethod::ColourModel;
+        OptimizeParams {
+            sparsity: self.sparsity.unwrap_or(if photo {
+                PHOTO_SPARSITY
+            } else {
+                self.optimize.sparsity
+            }),
+            ..self.optimize.clone()
+        }
+    }
+
     /// The paper's calligraphy settings for letters: 97 points, λ_sparse 1000.
     pub fn calligraphy() -> Self {
         let mut p = GenerateParams {
@@ -225,7 +249,8 @@ pub fn initial_curve(
         )));
     }
     let n = target.canvas.width as usize;
-    let mut pts = stipple::stipple(&target.mask, n, n, points, stipple::LLOYD_ITERATIONS, rng);
+    let density = target.stipple_density();
+    let mut pts = stipple::stipple(&density, n, n, points, stipple::LLOYD_ITERATIONS, rng);
     let to_canvas = |p: DVec2| (p - DVec2::from(target.frame.offset)) / target.frame.scale;
     let curve = match ends {
         Ends::Free => {
@@ -261,15 +286,19 @@ pub fn build_guidance(
     params: &GenerateParams,
     rng: &mut Rng,
 ) -> Result<Box<dyn Guidance>, GenerateError> {
+    let photo = target.method == SubjectMethod::ColourModel;
     let interior = params.interior_weight.unwrap_or(match target.method {
         SubjectMethod::Alpha => 0.2,
         _ => 1.0,
     });
-    // A photo's mask outline is the least reliable edge it has (cut by the frame, by light
-    // fur against a light wall): there it weighs no more than the interior edges.
-    let contour = match target.method {
-        SubjectMethod::ColourModel => 1.0,
-        _ => 3.0,
+    // A photo's features are its dark lines (its outline is a guess of the segmentation,
+    // kept only where an image edge backs it). Thin and few, they need three times a
+    // clip-art contour's pull: at weight 3, chelsea.png's line shrank to 34–41 of 385 points
+    // (one eye, a nose); at 9 it keeps 64–82 and draws both eyes.
+    let weights = EdgeWeights {
+        contour: 3.0,
+        interior,
+        line: if photo { 9.0 } else { 3.0 },
     };
     // 128² keeps the image-space term to a few milliseconds a step.
     let raster = SoftRaster {
@@ -283,13 +312,7 @@ pub fn build_guidance(
         weight: 2000.0,
         radius: 1.0,
     };
-    let chamfer = EdgeChamfer::new(
-        target,
-        params.attraction,
-        params.coverage,
-        (contour, interior),
-        rng,
-    );
+    let chamfer = EdgeChamfer::new(target, params.attraction, params.coverage, weights, rng);
     Ok(match (params.guidance, params.varying_width) {
         (GuidanceKind::Edges, false) => Box::new(chamfer),
         // Width follows tone: the chamfer places the line, the tone sets its width.
@@ -331,7 +354,8 @@ pub fn generate(
     }
     let initial = curve.clone();
     let mut guidance = build_guidance(&target, params, &mut rng)?;
-    optimize::optimize(&mut curve, guidance.as_mut(), &params.optimize, |r, c| {
+    let optimize = params.optimize_for(&target);
+    optimize::optimize(&mut curve, guidance.as_mut(), &optimize, |r, c| {
         events(Event::Step(r, c))
     });
     let mut drawing = Drawing::new(curve, target.canvas);
@@ -351,7 +375,7 @@ pub fn generate(
 }
 
 fn parameter_record(p: &GenerateParams, target: &Target) -> BTreeMap<String, serde_json::Value> {
-    let o = &p.optimize;
+    let o = &p.optimize_for(target);
     let ends = match p.ends {
         Ends::Free => json!("free"),
         Ends::Fixed { start, end } => json!({"start": [start.x, start.y], "end": [end.x, end.y]}),

@@ -4,10 +4,16 @@
 //! The subject is found, in order of preference, from the alpha channel; from a threshold
 //! (Otsu's) on each pixel's colour distance to the border's colour, when the border is one flat
 //! colour (clip art, scans, silhouettes); or, for photos whose border is not one colour, by an
-//! iterated two-colour-model segmentation in the manner of GrabCut (a border band seeds the
+//! iterated two-colour-model segmentation in the manner of GrabCut (border pixels seed the
 //! background model, everything else the subject's, and each pass relabels pixels by the
-//! smoothed log-likelihood ratio). Then: the largest component, holes filled, cropped and
-//! scaled to fill 75 % of the canvas.
+//! smoothed log-likelihood ratio), seeded once by the whole border band and once by its
+//! out-of-focus part only, the labelling with the stronger outline kept. Then: the largest
+//! component, holes filled, cropped and scaled to fill 75 % of the canvas.
+//!
+//! Edges: for clean images, Canny plus the mask's outline (section 10 of the method); for
+//! photos, the dark lines a sketch would draw (a difference of Gaussians with hysteresis,
+//! thinned to centre lines) plus the stretches of outline an image edge backs (see
+//! `EdgeSettings`).
 
 use std::path::{Path, PathBuf};
 
@@ -51,11 +57,15 @@ impl SubjectMethod {
     }
 }
 
-/// Kind of an edge pixel; contour pixels weigh more in the coverage term.
+/// Kind of an edge pixel; each kind has its own weight in the coverage term.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Edge {
     None,
+    /// An intensity step inside the subject (Canny).
     Interior,
+    /// A photo's dark line (eyes, mouths, stripes), the strokes an artist draws first.
+    Line,
+    /// The subject's outline.
     Contour,
 }
 
@@ -177,6 +187,25 @@ impl Target {
             edges,
             edge_distance,
         }
+    }
+
+    /// Where the initial points go (the stippling density, 0 outside the mask). Clean images
+    /// use the mask itself, as the reference code does: points spread uniformly. A photo's
+    /// texture leaves its edges sparse and scattered, and a tour through uniform points
+    /// crosses the face on lines no edge supports; there the density follows the edges
+    /// (a Gaussian of the distance to the nearest edge, σ = 3 px, over a floor of 0.05) so
+    /// the initial tour already runs along the features.
+    pub fn stipple_density(&self) -> Vec<f64> {
+        let photo = self.method == SubjectMethod::ColourModel;
+        self.mask
+            .iter()
+            .zip(&self.edge_distance.data)
+            .map(|(&m, &d)| match (m, photo) {
+                (false, _) => 0.0,
+                (true, false) => 1.0,
+                (true, true) => 0.05 + 0.95 * (-0.5 * (d / 3.0).powi(2)).exp(),
+            })
+            .collect()
     }
 
     /// Number of subject pixels on the canvas.
@@ -301,10 +330,12 @@ fn median_colour(pixels: &[[f64; 3]]) -> [f64; 3] {
     out
 }
 
-/// Two colour histograms (8 levels per channel), the background seeded by a border band 6 %
-/// wide and kept as background, the subject by the rest; eight passes of relabelling by the
+/// Two colour histograms (8 levels per channel), the background seeded by border pixels and
+/// kept as background, the subject by the rest; eight passes of relabelling by the
 /// log-likelihood ratio smoothed over 2 % of the image (the smoothing stands in for GrabCut's
-/// pairwise term), at a working size of at most 200 pixels.
+/// pairwise term), at a working size of at most 200 pixels. Two seedings are tried — the whole
+/// border band 6 % wide, and only its out-of-focus part (see [`blurry_seeds`]) — and the
+/// labelling whose outline is the stronger colour step wins.
 fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     let (w, h) = image.dimensions();
     let shrink = (w.max(h) as f64 / 200.0).max(1.0);
@@ -320,26 +351,36 @@ fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
         })
         .collect();
     let band = ((sw.min(sh) as f64) * 0.06).ceil() as u32;
-    let in_band = |i: usize| {
-        let (x, y) = (i as u32 % sw, i as u32 / sw);
-        x < band || y < band || x >= sw - band || y >= sh - band
-    };
-    let mut subject: Vec<bool> = (0..bins.len()).map(|i| !in_band(i)).collect();
+    let band: Vec<bool> = (0..bins.len())
+        .map(|i| {
+            let (x, y) = (i as u32 % sw, i as u32 / sw);
+            x < band || y < band || x >= sw - band || y >= sh - band
+        })
+        .collect();
     let sigma = 0.02 * sw.max(sh) as f64;
-    for _ in 0..8 {
-        let smooth = likelihood_ratio(&bins, &subject, sw, sh).blur(sigma);
-        let next: Vec<bool> = (0..bins.len())
-            .map(|i| !in_band(i) && smooth.data[i] > 0.0)
-            .collect();
-        if next == subject {
-            break;
+    let label = |seeds: &[bool]| {
+        let mut subject: Vec<bool> = seeds.iter().map(|s| !s).collect();
+        for _ in 0..8 {
+            let smooth = likelihood_ratio(&bins, &subject, sw, sh).blur(sigma);
+            let next: Vec<bool> = (0..bins.len())
+                .map(|i| !seeds[i] && smooth.data[i] > 0.0)
+                .collect();
+            if next == subject {
+                break;
+            }
+            subject = next;
         }
-        subject = next;
-    }
-    if outline_contrast(&small, &subject) < MIN_OUTLINE_CONTRAST {
+        let contrast = outline_contrast(&small, &subject);
+        (subject, contrast)
+    };
+    let (subject, contrast) = std::iter::once(band.clone())
+        .chain(blurry_seeds(&small, &band))
+        .map(|seeds| label(&seeds))
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    if contrast < MIN_OUTLINE_CONTRAST {
         return None;
     }
-    // The band only seeds the background model: a subject that runs off the photo's edge
+    // The seeds only start the background model: a subject that runs off the photo's edge
     // keeps its pixels there (the contour along the frame is dropped from the edges later).
     let smooth = likelihood_ratio(&bins, &subject, sw, sh).blur(sigma);
     let small_mask = GrayImage::from_fn(sw, sh, |x, y| {
@@ -363,6 +404,45 @@ fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
             m
         });
     Some(mask)
+}
+
+/// The out-of-focus part of the border band, when there is one. A photo's subject often runs
+/// off the frame (a face filling the picture), and then the whole band teaches the background
+/// model the subject's own colours; but the subject is usually the part in focus. Band pixels
+/// whose local high-frequency energy is under half the in-focus level (the image's 90th
+/// percentile) are blurry; they are a seeding when they make 10–90 % of the band.
+fn blurry_seeds(small: &RgbaImage, band: &[bool]) -> Option<Vec<bool>> {
+    let (w, h) = (small.width() as usize, small.height() as usize);
+    let mut gray = Field::new(w, h);
+    for (i, p) in small.pixels().enumerate() {
+        gray.data[i] = luminance(p.0);
+    }
+    let fine = gray.blur(1.0);
+    let mut detail = Field::new(w, h);
+    for i in 0..w * h {
+        detail.data[i] = (gray.data[i] - fine.data[i]).abs();
+    }
+    // Normalised blur: the zero padding outside would make the band look blurry.
+    let sigma = 0.03 * w.max(h) as f64;
+    let energy = detail.blur(sigma);
+    let coverage = Field {
+        width: w,
+        height: h,
+        data: vec![1.0; w * h],
+    }
+    .blur(sigma);
+    let sharpness: Vec<f64> = (0..w * h)
+        .map(|i| energy.data[i] / coverage.data[i].max(1e-9))
+        .collect();
+    let mut sorted = sharpness.clone();
+    sorted.sort_by(f64::total_cmp);
+    let in_focus = sorted[sorted.len() * 9 / 10];
+    let blurry: Vec<bool> = (0..w * h)
+        .map(|i| band[i] && sharpness[i] < 0.5 * in_focus)
+        .collect();
+    let total = band.iter().filter(|&&b| b).count();
+    let some = blurry.iter().filter(|&&b| b).count();
+    (some * 10 >= total && some * 10 < total * 9).then_some(blurry)
 }
 
 /// Below this mean colour step across the subject's outline (0–442 RGB distance, between
@@ -486,40 +566,97 @@ fn mask_bounds(mask: &GrayImage) -> (DVec2, DVec2) {
     (lo, hi)
 }
 
-/// How edges are detected: Canny at `sigma`, interior fragments under `min_fragment` pixels
-/// dropped (unless they touch the contour), with fixed hysteresis thresholds for clean images
-/// or thresholds at a percentile of the gradient inside the subject for photos, whose texture
-/// (fur, grain) would otherwise draw a meander of short strokes.
+/// How edges are detected. Clean images (alpha, flat backgrounds): Canny steps at fixed
+/// hysteresis thresholds inside the mask, short fragments dropped, plus the whole mask
+/// outline. Photos draw what a sketch of them would: their texture (fur, grain) makes Canny
+/// steps a meander of short strokes, and their mask is a guess. There the interior edges are
+/// the photo's dark lines (eyes, nose and mouth, stripes; [`dark_lines`]) at two scales,
+/// and the outline counts only where a Canny edge backs it (thresholds at a percentile of the
+/// gradient in the mask), in runs long enough to be the subject's silhouette.
 #[derive(Debug, Clone, Copy)]
 struct EdgeSettings {
+    /// Canny's σ.
     sigma: f64,
-    min_fragment: usize,
-    /// `Some(p)`: the high threshold is the p-th percentile of the gradient in the mask.
+    /// `Some(p)`: Canny's high threshold is the p-th percentile of the gradient in the mask.
     percentile: Option<f64>,
+    /// Whether Canny's steps are interior edges (else they only back the outline).
+    canny_interior: bool,
+    /// Interior fragments smaller than this (pixels) are dropped unless they touch the outline.
+    min_fragment: usize,
+    /// Dark lines, each scale with its σ, as interior edges.
+    dark_lines: &'static [DarkLines],
+    /// `Some(min)`: the outline only within 3 px of a Canny edge, in runs of at least `min` px.
+    backed_outline: Option<usize>,
+    /// Interior edges count this far (px) outside the mask.
+    reach: u8,
 }
+
+/// Settings of [`dark_lines`]: the inner scale σ and the hysteresis thresholds on the
+/// luminance drop (0–1) across a line.
+#[derive(Debug, Clone, Copy)]
+struct DarkLines {
+    sigma: f64,
+    low: f64,
+    high: f64,
+}
+
+/// Photos' dark lines: σ = 3 px holds an eye's rim; σ = 5 px a nose, a mouth and a tabby's
+/// stripes. The high threshold 0.06 was measured on chelsea.png: 0.045 also keeps cheek
+/// markings that pull the line across the face, 0.07 loses the stripes.
+const PHOTO_LINES: [DarkLines; 2] = [
+    DarkLines {
+        sigma: 3.0,
+        low: 0.02,
+        high: 0.06,
+    },
+    DarkLines {
+        sigma: 5.0,
+        low: 0.02,
+        high: 0.06,
+    },
+];
 
 impl EdgeSettings {
     fn for_method(method: SubjectMethod) -> Self {
         match method {
             SubjectMethod::ColourModel => EdgeSettings {
                 sigma: 4.0,
-                min_fragment: 100,
                 percentile: Some(0.88),
+                canny_interior: false,
+                min_fragment: 30,
+                dark_lines: &PHOTO_LINES,
+                backed_outline: Some(80),
+                // The mask of a photo can cut through a feature (an eye at the cheek's edge).
+                reach: 24,
             },
             _ => EdgeSettings {
                 sigma: 2.0,
-                min_fragment: 40,
                 percentile: None,
+                canny_interior: true,
+                min_fragment: 40,
+                dark_lines: &[],
+                backed_outline: None,
+                reach: 4,
             },
         }
     }
 }
 
-/// Canny inside the mask dilated by 4 px, short interior fragments dropped, plus the 1-px mask
-/// contour (section 10 of the method) except where the mask is cut by the image's frame.
+/// The edge map: interior edges (Canny or dark lines) inside the mask dilated by the reach,
+/// short fragments dropped, plus the 1-px mask contour (section 10 of the method) except
+/// where the mask is cut by the image's frame.
 fn edge_map(gray: &Field, mask: &[bool], on_frame: &[bool], settings: EdgeSettings) -> Vec<Edge> {
     let n = CANVAS;
-    let contour: Vec<bool> = (0..n * n)
+    let binary = |on: &dyn Fn(usize) -> bool| {
+        GrayImage::from_fn(n as u32, n as u32, |x, y| {
+            Luma([if on(y as usize * n + x as usize) {
+                255
+            } else {
+                0
+            }])
+        })
+    };
+    let outline: Vec<bool> = (0..n * n)
         .map(|i| {
             let (x, y) = (i % n, i / n);
             mask[i]
@@ -552,28 +689,37 @@ fn edge_map(gray: &Field, mask: &[bool], on_frame: &[bool], settings: EdgeSettin
         }
     };
     let canny = imageproc::edges::canny(&img, low, high.max(low));
-    let mask_img = GrayImage::from_fn(n as u32, n as u32, |x, y| {
-        Luma([if mask[y as usize * n + x as usize] {
-            255
-        } else {
-            0
-        }])
-    });
-    let grown =
-        imageproc::morphology::dilate(&mask_img, imageproc::distance_transform::Norm::L2, 4);
-    let near_contour = {
-        let c = GrayImage::from_fn(n as u32, n as u32, |x, y| {
-            Luma([if contour[y as usize * n + x as usize] {
-                255
-            } else {
-                0
-            }])
-        });
-        imageproc::morphology::dilate(&c, imageproc::distance_transform::Norm::LInf, 2)
+    let contour: Vec<bool> = match settings.backed_outline {
+        None => outline,
+        Some(min_run) => {
+            let near =
+                imageproc::morphology::dilate(&canny, imageproc::distance_transform::Norm::LInf, 3);
+            let backed: Vec<bool> = (0..n * n)
+                .map(|i| outline[i] && near.get_pixel((i % n) as u32, (i / n) as u32).0[0] > 0)
+                .collect();
+            long_runs(&backed, n, min_run)
+        }
     };
-    let interior = GrayImage::from_fn(n as u32, n as u32, |x, y| {
-        let keep = canny.get_pixel(x, y).0[0] > 0 && grown.get_pixel(x, y).0[0] > 0;
-        Luma([if keep { 255 } else { 0 }])
+    let grown = imageproc::morphology::dilate(
+        &binary(&|i| mask[i]),
+        imageproc::distance_transform::Norm::L2,
+        settings.reach,
+    );
+    let near_contour = imageproc::morphology::dilate(
+        &binary(&|i| contour[i]),
+        imageproc::distance_transform::Norm::LInf,
+        2,
+    );
+    let mut lines = vec![false; n * n];
+    for &scale in settings.dark_lines {
+        for (on, found) in lines.iter_mut().zip(dark_lines(gray, scale)) {
+            *on |= found;
+        }
+    }
+    let lines = thin(&lines, n);
+    let interior = binary(&|i| {
+        let step = settings.canny_interior && canny.as_raw()[i] > 0;
+        (step || lines[i]) && grown.as_raw()[i] > 0
     });
     let labels = imageproc::region_labelling::connected_components(
         &interior,
@@ -592,18 +738,116 @@ fn edge_map(gray: &Field, mask: &[bool], on_frame: &[bool], settings: EdgeSettin
     }
     (0..n * n)
         .map(|i| {
-            let l = labels.get_pixel((i % n) as u32, (i / n) as u32).0[0];
+            let l = labels.as_raw()[i];
             if on_frame[i] {
                 Edge::None
             } else if contour[i] {
                 Edge::Contour
             } else if l > 0 && (size[&l] >= settings.min_fragment || touches.contains(&l)) {
-                Edge::Interior
+                if lines[i] { Edge::Line } else { Edge::Interior }
             } else {
                 Edge::None
             }
         })
         .collect()
+}
+
+/// Dark lines by a difference of Gaussians with hysteresis: the pixels where
+/// `G_σ − G_1.6σ < −τ_low`, in connected regions that somewhere reach `−τ_high`. The low
+/// threshold keeps an eye's outline whole; the high one drops the faint marks of texture.
+fn dark_lines(gray: &Field, lines: DarkLines) -> Vec<bool> {
+    let n = gray.width;
+    let (a, b) = (gray.blur(lines.sigma), gray.blur(1.6 * lines.sigma));
+    let response: Vec<f64> = (0..n * n).map(|i| b.data[i] - a.data[i]).collect();
+    let low = GrayImage::from_fn(n as u32, n as u32, |x, y| {
+        Luma([u8::from(response[y as usize * n + x as usize] > lines.low)])
+    });
+    let labels = imageproc::region_labelling::connected_components(
+        &low,
+        imageproc::region_labelling::Connectivity::Eight,
+        Luma([0u8]),
+    );
+    let mut strong = std::collections::HashSet::new();
+    for (i, l) in labels.pixels().enumerate() {
+        if l.0[0] > 0 && response[i] > lines.high {
+            strong.insert(l.0[0]);
+        }
+    }
+    labels.pixels().map(|l| strong.contains(&l.0[0])).collect()
+}
+
+/// The pixels of `on` in 8-connected runs of at least `min` pixels.
+fn long_runs(on: &[bool], n: usize, min: usize) -> Vec<bool> {
+    let img = GrayImage::from_fn(n as u32, n as u32, |x, y| {
+        Luma([u8::from(on[y as usize * n + x as usize])])
+    });
+    let labels = imageproc::region_labelling::connected_components(
+        &img,
+        imageproc::region_labelling::Connectivity::Eight,
+        Luma([0u8]),
+    );
+    let mut size = std::collections::HashMap::new();
+    for l in labels.pixels().filter(|l| l.0[0] > 0) {
+        *size.entry(l.0[0]).or_insert(0usize) += 1;
+    }
+    labels
+        .pixels()
+        .map(|l| l.0[0] > 0 && size[&l.0[0]] >= min)
+        .collect()
+}
+
+/// Zhang–Suen thinning of a binary `n × n` image to 1-px centre lines (a blob's skeleton):
+/// two alternating sub-passes peel boundary pixels whose removal keeps the shape connected.
+fn thin(on: &[bool], n: usize) -> Vec<bool> {
+    let mut img = on.to_vec();
+    for (i, v) in img.iter_mut().enumerate() {
+        let (x, y) = (i % n, i / n);
+        if x == 0 || y == 0 || x == n - 1 || y == n - 1 {
+            *v = false;
+        }
+    }
+    loop {
+        let mut changed = false;
+        for pass in 0..2 {
+            let mut remove = Vec::new();
+            for y in 1..n - 1 {
+                for x in 1..n - 1 {
+                    let i = y * n + x;
+                    if !img[i] {
+                        continue;
+                    }
+                    // Neighbours clockwise from north: P2 … P9.
+                    let p = [
+                        img[i - n],
+                        img[i - n + 1],
+                        img[i + 1],
+                        img[i + n + 1],
+                        img[i + n],
+                        img[i + n - 1],
+                        img[i - 1],
+                        img[i - n - 1],
+                    ];
+                    let count = p.iter().filter(|&&v| v).count();
+                    let transitions = (0..8).filter(|&k| !p[k] && p[(k + 1) % 8]).count();
+                    let (a, b) = if pass == 0 {
+                        (p[0] && p[2] && p[4], p[2] && p[4] && p[6])
+                    } else {
+                        (p[0] && p[2] && p[6], p[0] && p[4] && p[6])
+                    };
+                    if (2..=6).contains(&count) && transitions == 1 && !a && !b {
+                        remove.push(i);
+                    }
+                }
+            }
+            changed |= !remove.is_empty();
+            for i in remove {
+                img[i] = false;
+            }
+        }
+        if !changed {
+            return img;
+        }
+    }
 }
 
 /// Sorted Sobel gradient magnitudes (on a 0–255 scale) of `f` inside the mask.
@@ -692,4 +936,128 @@ pub fn render_text(text: &str, font_bytes: &[u8]) -> Result<RgbaImage, TargetErr
         });
     }
     Ok(img)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn count(on: &[bool]) -> usize {
+        on.iter().filter(|&&v| v).count()
+    }
+
+    #[test]
+    fn thinning_leaves_centre_lines_that_keep_the_shape_connected() {
+        let n = 64;
+        // A bar 7 px thick and 40 long thins to one line of about its length, on its axis.
+        let bar: Vec<bool> = (0..n * n)
+            .map(|i| (10..50).contains(&(i % n)) && (20..27).contains(&(i / n)))
+            .collect();
+        let line = thin(&bar, n);
+        let k = count(&line);
+        assert!((30..=42).contains(&k), "{k} pixels");
+        assert!(
+            (0..n * n)
+                .filter(|&i| line[i])
+                .all(|i| (22..=24).contains(&(i / n)))
+        );
+        // A ring stays a ring: one piece, with its hole.
+        let ring: Vec<bool> = (0..n * n)
+            .map(|i| {
+                let (x, y) = ((i % n) as f64 - 32.0, (i / n) as f64 - 32.0);
+                (12.0..18.0).contains(&x.hypot(y))
+            })
+            .collect();
+        let thinned = thin(&ring, n);
+        let img = GrayImage::from_fn(n as u32, n as u32, |x, y| {
+            Luma([u8::from(thinned[(y as usize) * n + x as usize])])
+        });
+        let labels = imageproc::region_labelling::connected_components(
+            &img,
+            imageproc::region_labelling::Connectivity::Eight,
+            Luma([0u8]),
+        );
+        let pieces: std::collections::HashSet<u32> =
+            labels.pixels().map(|l| l.0[0]).filter(|&l| l > 0).collect();
+        assert_eq!(pieces.len(), 1);
+        assert!(!thinned[32 * n + 32], "the hole filled in");
+        let k = count(&thinned);
+        let circumference = 2.0 * std::f64::consts::PI * 15.0;
+        assert!((k as f64) > 0.6 * circumference && (k as f64) < 1.2 * circumference);
+    }
+
+    #[test]
+    fn dark_lines_keep_strong_strokes_whole_and_drop_faint_ones() {
+        let n = 128;
+        let mut gray = Field::new(n, n);
+        gray.data.fill(0.8);
+        for x in 10..118 {
+            // A dark stroke fading out to the right: kept whole by the low threshold.
+            let depth = (0.5 - 0.35 * (x as f64 - 60.0) / 30.0).clamp(0.15, 0.5);
+            for y in 30..34 {
+                gray.data[y * n + x] = 0.8 - depth;
+            }
+            // A faint stroke on its own: dropped.
+            for y in 90..94 {
+                gray.data[y * n + x] = 0.65;
+            }
+        }
+        let lines = dark_lines(&gray, PHOTO_LINES[0]);
+        let on_row = |y0: usize, x0: usize, x1: usize| {
+            (y0 - 4..y0 + 8)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .filter(|&(x, y)| lines[y * n + x])
+                .count()
+        };
+        assert!(on_row(30, 20, 70) > 0, "strong part");
+        assert!(on_row(30, 85, 110) > 0, "faint end of the strong stroke");
+        assert_eq!(on_row(90, 10, 118), 0, "faint stroke");
+    }
+
+    #[test]
+    fn long_runs_drop_short_pieces() {
+        let n = 32;
+        let on: Vec<bool> = (0..n * n)
+            .map(|i| (i / n == 5 && i % n < 20) || (i / n == 20 && i % n < 5))
+            .collect();
+        let kept = long_runs(&on, n, 10);
+        assert_eq!(count(&kept), 20);
+        assert!(kept[5 * n + 3] && !kept[20 * n + 3]);
+    }
+
+    /// A synthetic photo: a sharp, textured subject on the left half running off the frame,
+    /// a smooth blurred background on the right.
+    fn focus_photo() -> RgbaImage {
+        let mut rng = super::super::rng::Rng::new(3);
+        RgbaImage::from_fn(200, 120, |x, _| {
+            let v = if x < 100 {
+                (90.0 + 80.0 * rng.uniform()) as u8
+            } else {
+                (200.0 + 0.1 * x as f64) as u8
+            };
+            image::Rgba([v, v, v, 255])
+        })
+    }
+
+    #[test]
+    fn only_the_blurry_part_of_the_border_seeds_the_background() {
+        let small = focus_photo();
+        let (w, h) = small.dimensions();
+        let band: Vec<bool> = (0..(w * h) as usize)
+            .map(|i| {
+                let (x, y) = (i as u32 % w, i as u32 / w);
+                x < 8 || y < 8 || x >= w - 8 || y >= h - 8
+            })
+            .collect();
+        let seeds = blurry_seeds(&small, &band).expect("a blurry part");
+        let at = |x: u32, y: u32| seeds[(y * w + x) as usize];
+        assert!(at(196, 60) && at(150, 2), "the blurred side seeds");
+        assert!(!at(2, 60) && !at(50, 2), "the sharp subject does not");
+        // A uniformly sharp border has no blurry part.
+        let sharp = RgbaImage::from_fn(w, h, |x, y| {
+            let v = if (x + y) % 2 == 0 { 40 } else { 200 };
+            image::Rgba([v, v, v, 255])
+        });
+        assert!(blurry_seeds(&sharp, &band).is_none());
+    }
 }
