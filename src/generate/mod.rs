@@ -147,8 +147,8 @@ impl Default for GenerateParams {
 }
 
 /// Final λ_sparse for photos. Their edge maps are thin dark lines, which hold the weights
-/// less than a clip-art outline does: at the default 1000, chelsea.png kept 43–47 of 385
-/// points and lost its eyes; at 300 it keeps 64–82 and draws them.
+/// less than a clip-art outline does: at the default 1000, chelsea.png kept 14–32 of 385
+/// points (seeds 1–4) and lost its eyes; at 300 it keeps 64–101 and draws them.
 pub const PHOTO_SPARSITY: f64 = 300.0;
 
 impl GenerateParams {
@@ -294,7 +294,7 @@ pub fn build_guidance(
     // A photo's features are its dark lines (its outline is a guess of the segmentation,
     // kept only where an image edge backs it). Thin and few, they need three times a
     // clip-art contour's pull: at weight 3, chelsea.png's line shrank to 34–41 of 385 points
-    // (one eye, a nose); at 9 it keeps 64–82 and draws both eyes.
+    // (one eye, a nose); at 9 it keeps 64–82 (seeds 1–2) and draws both eyes.
     let weights = EdgeWeights {
         contour: 3.0,
         interior,
