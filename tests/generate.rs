@@ -626,6 +626,26 @@ fn a_photo_is_drawn_along_its_features() {
     }
 }
 
+/// A soft photo (chelsea blurred by σ = 6 px) has no dark lines left: it is drawn by the
+/// clean-image edges instead of by nothing (an empty edge map once gave a NaN curve).
+#[test]
+fn a_blurred_photo_falls_back_to_its_steps_and_outline() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("soft.png");
+    image::open("fixtures/chelsea.png")
+        .unwrap()
+        .blur(6.0)
+        .save(&path)
+        .unwrap();
+    let t = Target::from_file(&path).unwrap();
+    assert!(t.is_photo());
+    let interior = t.edges.iter().filter(|&&e| e == Edge::Interior).count();
+    assert!(interior > 100, "{interior} Canny pixels");
+    let g = generate::generate(&Source::Image(path), &quick_params(200), |_| {}).unwrap();
+    let length = g.drawing.curve.length();
+    assert!(length.is_finite() && length > 100.0, "length {length}");
+}
+
 #[test]
 fn overdraw_and_smoothness_are_measured() {
     let target = horse();

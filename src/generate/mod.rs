@@ -56,6 +56,9 @@ pub enum GenerateError {
     /// The guidance could not be set up (a missing or mismatched model).
     #[error("{0}")]
     Guidance(String),
+    /// The optimization left non-finite numbers in the curve; nothing is written.
+    #[error("the optimization diverged (non-finite control points); try other settings")]
+    Diverged,
 }
 
 /// What to draw.
@@ -154,9 +157,8 @@ pub const PHOTO_SPARSITY: f64 = 300.0;
 impl GenerateParams {
     /// The optimizer's settings for a target, with the sparsity resolved.
     pub fn optimize_for(&self, target: &Target) -> OptimizeParams {
-        let photo = target.method == SubjectMethod::ColourModel;
         OptimizeParams {
-            sparsity: self.sparsity.unwrap_or(if photo {
+            sparsity: self.sparsity.unwrap_or(if target.is_photo() {
                 PHOTO_SPARSITY
             } else {
                 self.optimize.sparsity
@@ -286,7 +288,6 @@ pub fn build_guidance(
     params: &GenerateParams,
     rng: &mut Rng,
 ) -> Result<Box<dyn Guidance>, GenerateError> {
-    let photo = target.method == SubjectMethod::ColourModel;
     let interior = params.interior_weight.unwrap_or(match target.method {
         SubjectMethod::Alpha => 0.2,
         _ => 1.0,
@@ -298,7 +299,7 @@ pub fn build_guidance(
     let weights = EdgeWeights {
         contour: 3.0,
         interior,
-        line: if photo { 9.0 } else { 3.0 },
+        line: if target.is_photo() { 9.0 } else { 3.0 },
     };
     // 128² keeps the image-space term to a few milliseconds a step.
     let raster = SoftRaster {
@@ -358,6 +359,13 @@ pub fn generate(
     optimize::optimize(&mut curve, guidance.as_mut(), &optimize, |r, c| {
         events(Event::Step(r, c))
     });
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    if !curve.points().iter().all(|p| p.is_finite())
+        || !finite(curve.weights())
+        || !curve.widths().is_none_or(finite)
+    {
+        return Err(GenerateError::Diverged);
+    }
     let mut drawing = Drawing::new(curve, target.canvas);
     drawing.source = target.frame;
     drawing.provenance = Provenance {

@@ -119,7 +119,11 @@ impl Target {
                 "the subject would cover under 0.2 % of the image",
             ));
         }
-        Ok(Self::from_mask(image, &mask, method))
+        let target = Self::from_mask(image, &mask, method);
+        if target.edges.iter().all(|&e| e == Edge::None) {
+            return Err(no_subject("the subject has no edges to draw"));
+        }
+        Ok(target)
     }
 
     /// Crops to the mask's bounding box, scales it to fill the canvas, and builds the edges.
@@ -168,12 +172,18 @@ impl Target {
                 gray.data[y * CANVAS + x] = l;
             }
         }
-        let edges = edge_map(
+        let mut edges = edge_map(
             &gray,
             &canvas_mask,
             &on_frame,
             EdgeSettings::for_method(method),
         );
+        // A photo with no dark lines and no edge-backed outline (a soft or blurred picture)
+        // is drawn by the clean-image edges instead of by nothing.
+        let found = |edges: &[Edge]| edges.iter().filter(|&&e| e != Edge::None).count();
+        if method == SubjectMethod::ColourModel && found(&edges) < MIN_PHOTO_EDGES {
+            edges = edge_map(&gray, &canvas_mask, &on_frame, EdgeSettings::CLEAN);
+        }
         let edge_distance = distance_to_edges(&edges);
         Target {
             canvas: Canvas {
@@ -189,6 +199,12 @@ impl Target {
         }
     }
 
+    /// Whether the source is a photo: its subject came from the colour model (no alpha channel,
+    /// no flat background), and its edges are its dark lines.
+    pub fn is_photo(&self) -> bool {
+        self.method == SubjectMethod::ColourModel
+    }
+
     /// Where the initial points go (the stippling density, 0 outside the mask). Clean images
     /// use the mask itself, as the reference code does: points spread uniformly. A photo's
     /// texture leaves its edges sparse and scattered, and a tour through uniform points
@@ -196,7 +212,7 @@ impl Target {
     /// (a Gaussian of the distance to the nearest edge, σ = 3 px, over a floor of 0.05) so
     /// the initial tour already runs along the features.
     pub fn stipple_density(&self) -> Vec<f64> {
-        let photo = self.method == SubjectMethod::ColourModel;
+        let photo = self.is_photo();
         self.mask
             .iter()
             .zip(&self.edge_distance.data)
@@ -629,18 +645,25 @@ impl EdgeSettings {
                 // The mask of a photo can cut through a feature (an eye at the cheek's edge).
                 reach: 24,
             },
-            _ => EdgeSettings {
-                sigma: 2.0,
-                percentile: None,
-                canny_interior: true,
-                min_fragment: 40,
-                dark_lines: &[],
-                backed_outline: None,
-                reach: 4,
-            },
+            _ => EdgeSettings::CLEAN,
         }
     }
+
+    /// Clean images: Canny (σ = 2, thresholds 8 and 24), fragments of 40 px, the outline.
+    const CLEAN: EdgeSettings = EdgeSettings {
+        sigma: 2.0,
+        percentile: None,
+        canny_interior: true,
+        min_fragment: 40,
+        dark_lines: &[],
+        backed_outline: None,
+        reach: 4,
+    };
 }
+
+/// Fewer edge pixels than this in a photo's edge map (a third of an eye's rim) and it is drawn
+/// with the clean-image edges.
+const MIN_PHOTO_EDGES: usize = 100;
 
 /// The edge map: interior edges (Canny or dark lines) inside the mask dilated by the reach,
 /// short fragments dropped, plus the 1-px mask contour (section 10 of the method) except
