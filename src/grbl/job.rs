@@ -202,13 +202,15 @@ impl Job {
         job
     }
 
-    /// The first line not known to have run, when `acked` lines were acknowledged and the
-    /// machine stopped at `position` (work coordinates). GRBL acknowledges a line when it is
-    /// queued, so the lines still in its planner (at most 15 blocks) may not have run; the
-    /// machine's position tells which of them it was on. Without a position, every line that
-    /// could still have been queued counts as not run.
-    pub fn first_not_run(&self, acked: usize, position: Option<[f64; 3]>) -> usize {
+    /// The first line not known to have run, when `acked` lines were acknowledged, `sent`
+    /// lines were sent, and the machine stopped at `position` (work coordinates). GRBL
+    /// acknowledges a line when it is queued, so the lines still in its planner (at most 15
+    /// blocks) may not have run; and a line whose `ok` was still on its way when the job
+    /// stopped may have run too. The machine's position tells which of those lines it was on.
+    /// Without a position, every line that could still have been queued counts as not run.
+    pub fn first_not_run(&self, acked: usize, sent: usize, position: Option<[f64; 3]>) -> usize {
         let acked = acked.min(self.lines.len());
+        let sent = sent.clamp(acked, self.lines.len());
         // Walk back over the lines the planner could still hold.
         let mut window = acked;
         let mut blocks = 0;
@@ -219,7 +221,7 @@ impl Job {
         let Some(p) = position else {
             return window;
         };
-        for i in window..acked {
+        for i in window..sent {
             let path = &self.lines[i].path;
             if path.len() < 2 {
                 continue;
@@ -232,9 +234,9 @@ impl Job {
                 return i;
             }
         }
-        // Not on any queued line's path: at the end of one of them (or of all). Resume after
-        // the last queued line that ends here.
-        (window..acked)
+        // Not on any candidate line's path: at the end of one of them (or of all). Resume
+        // after the last candidate line that ends here.
+        (window..sent)
             .rev()
             .find(|&i| {
                 self.lines[i]
@@ -286,5 +288,42 @@ fn check_bed(name: &str, bed: &Bed, lo: [f64; 3], hi: [f64; 3]) -> Result<(), Jo
             height: h,
             detail: over.join(", "),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Forty 1-mm moves along X, one block each.
+    fn straight_job() -> Job {
+        let lines = (0..40)
+            .map(|i| JobLine {
+                text: format!("X{}", i + 1),
+                source: i + 1,
+                done_at: i as f64,
+                path: vec![[i as f64, 0.0, 0.0], [i as f64 + 1.0, 0.0, 0.0]],
+            })
+            .collect();
+        Job {
+            name: "straight".into(),
+            lines,
+            total_seconds: 40.0,
+            uses_laser: false,
+        }
+    }
+
+    #[test]
+    fn the_line_the_machine_is_on_is_found_among_queued_and_unacknowledged_lines() {
+        let job = straight_job();
+        // 30 acknowledged: the planner may still hold lines 14–29 (16 blocks back).
+        assert_eq!(job.first_not_run(30, 30, None), 14);
+        assert_eq!(job.first_not_run(30, 30, Some([20.5, 0.0, 0.0])), 20);
+        // At the end of line 24 (where 25 starts): 25 has not run.
+        assert_eq!(job.first_not_run(30, 30, Some([25.0, 0.0, 0.0])), 25);
+        // The machine ran ahead of the oks the host had read: on line 33, sent not acked.
+        assert_eq!(job.first_not_run(30, 36, Some([33.5, 0.0, 0.0])), 33);
+        // Nowhere on a candidate line: everything that may be queued counts as not run.
+        assert_eq!(job.first_not_run(30, 36, Some([5.0, 3.0, 0.0])), 14);
     }
 }

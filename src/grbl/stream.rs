@@ -537,13 +537,23 @@ impl<'a> Driver<'a> {
             }
             if now - last_progress > Duration::from_millis(100) {
                 last_progress = now;
-                events(Event::Progress(self.progress(job, acked, started, &faults)));
+                events(Event::Progress(self.progress(
+                    job,
+                    (acked, next),
+                    started,
+                    &faults,
+                )));
             }
         }
         if stop_reason.is_none() {
             stop_reason = self.wait_idle(job, acked, started, &faults, events).await;
             if stop_reason.is_none() {
-                events(Event::Progress(self.progress(job, acked, started, &faults)));
+                events(Event::Progress(self.progress(
+                    job,
+                    (acked, next),
+                    started,
+                    &faults,
+                )));
                 return Ok(Summary {
                     lines: total,
                     errors: faults,
@@ -558,7 +568,7 @@ impl<'a> Driver<'a> {
             self.halt().await
         };
         let position = if halted { self.position() } else { None };
-        let resume = job.first_not_run(acked, position);
+        let resume = job.first_not_run(acked, next, position);
         let source_at = |i: usize| {
             job.lines[i..]
                 .iter()
@@ -644,7 +654,12 @@ impl<'a> Driver<'a> {
             }
             if last_progress.elapsed() > Duration::from_millis(100) {
                 last_progress = Instant::now();
-                events(Event::Progress(self.progress(job, acked, started, faults)));
+                events(Event::Progress(self.progress(
+                    job,
+                    (acked, acked),
+                    started,
+                    faults,
+                )));
             }
         }
     }
@@ -697,15 +712,16 @@ impl<'a> Driver<'a> {
         Ok(false)
     }
 
+    /// Where the job stands, with `(acked, sent)` line counts.
     fn progress(
         &self,
         job: &Job,
-        acked: usize,
+        (acked, sent): (usize, usize),
         started: Instant,
         faults: &[LineFault],
     ) -> Progress {
         let position = self.position();
-        let on = job.first_not_run(acked, position);
+        let on = job.first_not_run(acked, sent, position);
         let done = on.checked_sub(1).map_or(0.0, |i| job.lines[i].done_at);
         Progress {
             acked,
