@@ -201,6 +201,53 @@ fn svg_physical_size_and_varying_width_outline() {
     assert!((b.left() as f64) > lo.x - 3.5 * 1.1 && (b.right() as f64) < hi.x + 3.5 * 1.1);
 }
 
+/// Horizontal lead-in and lead-out stop the curve at its ends (tripled control points): the
+/// outline's caps must still go round the outside of each end. (Their tangent there once
+/// pointed backwards, which put the end cap inside the stroke and sent kurbo's subdivision
+/// into a hang for wide ends.)
+#[test]
+fn horizontal_ends_get_outer_caps_in_a_varying_width_outline() {
+    let (start, end) = (DVec2::new(40.0, 256.0), DVec2::new(470.0, 256.0));
+    let interior: Vec<DVec2> = (0..30)
+        .map(|i| {
+            let a = i as f64 / 29.0 * std::f64::consts::TAU;
+            DVec2::new(80.0 + 350.0 * i as f64 / 29.0, 256.0 + 120.0 * a.sin())
+        })
+        .collect();
+    let mut curve = Urbs::horizontal_ends(start, interior, end, 12.0)
+        .unwrap()
+        .with_uniform_widths(3.0)
+        .unwrap();
+    for (i, w) in curve.widths_mut().unwrap().iter_mut().enumerate() {
+        *w = 1.0 + 2.0 * ((i as f64) * 0.7).sin().abs();
+    }
+    let r_end = curve.eval_full(1.0).width.unwrap();
+    let r_start = curve.eval_full(0.0).width.unwrap();
+    let outline = curve.outline_path(0.05, 1.0, sld::curve::Fitter::Fast);
+    assert_eq!(
+        outline
+            .elements()
+            .iter()
+            .filter(|e| matches!(e, kurbo::PathEl::MoveTo(_)))
+            .count(),
+        1
+    );
+    use kurbo::Shape;
+    let b = outline.bounding_box();
+    assert!(
+        (b.x1 - (end.x + r_end)).abs() < 0.1,
+        "right edge {} vs end cap {}",
+        b.x1,
+        end.x + r_end
+    );
+    assert!(
+        (b.x0 - (start.x - r_start)).abs() < 0.1,
+        "left edge {} vs start cap {}",
+        b.x0,
+        start.x - r_start
+    );
+}
+
 #[test]
 fn preview_png_shows_the_curve() {
     let dir = tempfile::tempdir().unwrap();

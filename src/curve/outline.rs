@@ -34,9 +34,10 @@ impl Rail<'_> {
             let tan = p.d1 / speed;
             (tan, (p.d2 - p.d2.dot(tan) * tan) / speed)
         } else {
+            // The chord lies inside [0, 1] and points along the curve either way.
             let sign = if s >= 1.0 { -1.0 } else { 1.0 };
             (
-                (chord_tangent(|x| self.curve.eval(x), s, sign) * sign).normalize_or_zero(),
+                chord_tangent(|x| self.curve.eval(x), s, sign).normalize_or_zero(),
                 DVec2::ZERO,
             )
         };
@@ -122,7 +123,7 @@ fn append_cap(path: &mut BezPath, curve: &Urbs, t: f64, accuracy: f64) {
     let dir = if p.d1.length() > 1e-9 * curve.scale() {
         p.d1.normalize()
     } else {
-        (chord_tangent(|x| curve.eval(x), t, sign) * sign).normalize_or_zero()
+        chord_tangent(|x| curve.eval(x), t, sign).normalize_or_zero()
     };
     // The cap starts on the side we arrive from: left (+normal) at the end, right at the start.
     let from = if t >= 1.0 { dir.perp() } else { -dir.perp() };
