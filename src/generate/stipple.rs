@@ -24,7 +24,6 @@ pub fn stipple(
     iterations: usize,
     rng: &mut Rng,
 ) -> Vec<DVec2> {
-    let mask: Vec<bool> = density.iter().map(|&d| d > 0.0).collect();
     let (pixels, weights): (Vec<DVec2>, Vec<f64>) = density
         .iter()
         .enumerate()
@@ -67,7 +66,7 @@ pub fn stipple(
         }
         let inside = |p: DVec2| {
             let (x, y) = (p.x as usize, p.y as usize);
-            x < width && y < height && mask[y * width + x]
+            x < width && y < height && density[y * width + x] > 0.0
         };
         let mut snap: Vec<Option<(f64, DVec2)>> = vec![None; n];
         for i in 0..n {

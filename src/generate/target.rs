@@ -505,26 +505,32 @@ fn likelihood_ratio(bins: &[usize], subject: &[bool], w: u32, h: u32) -> Field {
     ratio
 }
 
+/// The 8-connected components of the set pixels of `on` (row-major, `width` wide): a label
+/// per pixel (0 where unset) and each label's pixel count.
+fn components(on: &[bool], width: usize) -> (Vec<u32>, std::collections::HashMap<u32, usize>) {
+    use imageproc::region_labelling::{Connectivity, connected_components};
+    let img = GrayImage::from_fn(width as u32, (on.len() / width) as u32, |x, y| {
+        Luma([u8::from(on[y as usize * width + x as usize])])
+    });
+    let labels = connected_components(&img, Connectivity::Eight, Luma([0u8])).into_raw();
+    let mut sizes = std::collections::HashMap::new();
+    for &l in labels.iter().filter(|&&l| l > 0) {
+        *sizes.entry(l).or_insert(0usize) += 1;
+    }
+    (labels, sizes)
+}
+
 /// The largest 8-connected component of a binary mask.
 fn largest_component(mask: &GrayImage) -> GrayImage {
-    use imageproc::region_labelling::{Connectivity, connected_components};
-    let labels = connected_components(mask, Connectivity::Eight, Luma([0u8]));
-    let mut counts = std::collections::HashMap::new();
-    for p in labels.pixels() {
-        if p.0[0] > 0 {
-            *counts.entry(p.0[0]).or_insert(0usize) += 1;
-        }
-    }
-    let best = counts
+    let on: Vec<bool> = mask.pixels().map(|p| p.0[0] > 0).collect();
+    let (labels, sizes) = components(&on, mask.width() as usize);
+    let best = sizes
         .iter()
         .max_by_key(|(l, c)| (**c, std::cmp::Reverse(**l)))
         .map(|(l, _)| *l);
     GrayImage::from_fn(mask.width(), mask.height(), |x, y| {
-        Luma([if Some(labels.get_pixel(x, y).0[0]) == best {
-            255
-        } else {
-            0
-        }])
+        let l = labels[(y * mask.width() + x) as usize];
+        Luma([if Some(l) == best { 255 } else { 0 }])
     })
 }
 
@@ -740,28 +746,20 @@ fn edge_map(gray: &Field, mask: &[bool], on_frame: &[bool], settings: EdgeSettin
         }
     }
     let lines = thin(&lines, n);
-    let interior = binary(&|i| {
-        let step = settings.canny_interior && canny.as_raw()[i] > 0;
-        (step || lines[i]) && grown.as_raw()[i] > 0
-    });
-    let labels = imageproc::region_labelling::connected_components(
-        &interior,
-        imageproc::region_labelling::Connectivity::Eight,
-        Luma([0u8]),
-    );
-    let mut size = std::collections::HashMap::new();
-    let mut touches = std::collections::HashSet::new();
-    for (x, y, l) in labels.enumerate_pixels() {
-        if l.0[0] > 0 {
-            *size.entry(l.0[0]).or_insert(0usize) += 1;
-            if near_contour.get_pixel(x, y).0[0] > 0 {
-                touches.insert(l.0[0]);
-            }
-        }
-    }
+    let interior: Vec<bool> = (0..n * n)
+        .map(|i| {
+            let step = settings.canny_interior && canny.as_raw()[i] > 0;
+            (step || lines[i]) && grown.as_raw()[i] > 0
+        })
+        .collect();
+    let (labels, size) = components(&interior, n);
+    let touches: std::collections::HashSet<u32> = (0..n * n)
+        .filter(|&i| labels[i] > 0 && near_contour.as_raw()[i] > 0)
+        .map(|i| labels[i])
+        .collect();
     (0..n * n)
         .map(|i| {
-            let l = labels.as_raw()[i];
+            let l = labels[i];
             if on_frame[i] {
                 Edge::None
             } else if contour[i] {
@@ -782,41 +780,19 @@ fn dark_lines(gray: &Field, lines: DarkLines) -> Vec<bool> {
     let n = gray.width;
     let (a, b) = (gray.blur(lines.sigma), gray.blur(1.6 * lines.sigma));
     let response: Vec<f64> = (0..n * n).map(|i| b.data[i] - a.data[i]).collect();
-    let low = GrayImage::from_fn(n as u32, n as u32, |x, y| {
-        Luma([u8::from(response[y as usize * n + x as usize] > lines.low)])
-    });
-    let labels = imageproc::region_labelling::connected_components(
-        &low,
-        imageproc::region_labelling::Connectivity::Eight,
-        Luma([0u8]),
-    );
-    let mut strong = std::collections::HashSet::new();
-    for (i, l) in labels.pixels().enumerate() {
-        if l.0[0] > 0 && response[i] > lines.high {
-            strong.insert(l.0[0]);
-        }
-    }
-    labels.pixels().map(|l| strong.contains(&l.0[0])).collect()
+    let low: Vec<bool> = response.iter().map(|&r| r > lines.low).collect();
+    let (labels, _) = components(&low, n);
+    let strong: std::collections::HashSet<u32> = (0..n * n)
+        .filter(|&i| labels[i] > 0 && response[i] > lines.high)
+        .map(|i| labels[i])
+        .collect();
+    labels.iter().map(|l| strong.contains(l)).collect()
 }
 
 /// The pixels of `on` in 8-connected runs of at least `min` pixels.
 fn long_runs(on: &[bool], n: usize, min: usize) -> Vec<bool> {
-    let img = GrayImage::from_fn(n as u32, n as u32, |x, y| {
-        Luma([u8::from(on[y as usize * n + x as usize])])
-    });
-    let labels = imageproc::region_labelling::connected_components(
-        &img,
-        imageproc::region_labelling::Connectivity::Eight,
-        Luma([0u8]),
-    );
-    let mut size = std::collections::HashMap::new();
-    for l in labels.pixels().filter(|l| l.0[0] > 0) {
-        *size.entry(l.0[0]).or_insert(0usize) += 1;
-    }
-    labels
-        .pixels()
-        .map(|l| l.0[0] > 0 && size[&l.0[0]] >= min)
-        .collect()
+    let (labels, size) = components(on, n);
+    labels.iter().map(|l| *l > 0 && size[l] >= min).collect()
 }
 
 /// Zhang–Suen thinning of a binary `n × n` image to 1-px centre lines (a blob's skeleton):
@@ -992,16 +968,7 @@ mod tests {
             })
             .collect();
         let thinned = thin(&ring, n);
-        let img = GrayImage::from_fn(n as u32, n as u32, |x, y| {
-            Luma([u8::from(thinned[(y as usize) * n + x as usize])])
-        });
-        let labels = imageproc::region_labelling::connected_components(
-            &img,
-            imageproc::region_labelling::Connectivity::Eight,
-            Luma([0u8]),
-        );
-        let pieces: std::collections::HashSet<u32> =
-            labels.pixels().map(|l| l.0[0]).filter(|&l| l > 0).collect();
+        let (_, pieces) = components(&thinned, n);
         assert_eq!(pieces.len(), 1);
         assert!(!thinned[32 * n + 32], "the hole filled in");
         let k = count(&thinned);
