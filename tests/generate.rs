@@ -5,19 +5,21 @@ use std::path::Path;
 
 use glam::DVec2;
 use sld::curve::{CurveGradient, SampleBasis, Urbs};
+use sld::generate::edges::Edge;
 use sld::generate::field::Field;
 use sld::generate::guidance::{EdgeChamfer, EdgeWeights, Guidance};
 use sld::generate::optimize::{self, OptimizeParams};
 use sld::generate::raster::{SoftRaster, tone_loss};
 use sld::generate::rng::Rng;
-use sld::generate::target::{Edge, SubjectMethod, Target, TargetError};
+use sld::generate::subject::{SubjectChoice, SubjectMethod};
+use sld::generate::target::{Target, TargetError};
 use sld::generate::{
-    self, Ends, GenerateError, GenerateParams, Source, initial_curve, losses, quality, stipple,
-    tour,
+    self, Ends, GenerateError, GenerateParams, Init, Source, initial_curve, losses, quality,
+    stipple, tour,
 };
 
 fn horse() -> Target {
-    Target::from_file(Path::new("fixtures/horse.png")).unwrap()
+    Target::from_file(Path::new("fixtures/horse.png"), &SubjectChoice::Auto).unwrap()
 }
 
 /// A wavy polyline of samples with varied spacing (no two samples coincide).
@@ -257,7 +259,8 @@ fn targets_come_from_alpha_or_segmentation() {
     let t = horse();
     // horse.png is RGBA but opaque: a black silhouette thresholded against its white border.
     assert_eq!(t.method, SubjectMethod::BorderThreshold);
-    let dolphin = Target::from_file(Path::new("fixtures/dolphin.png")).unwrap();
+    let dolphin =
+        Target::from_file(Path::new("fixtures/dolphin.png"), &SubjectChoice::Auto).unwrap();
     assert_eq!(dolphin.method, SubjectMethod::Alpha);
     let area = t.mask_area() as f64 / (512.0 * 512.0);
     assert!(area > 0.15 && area < 0.6, "horse covers {area}");
@@ -271,7 +274,7 @@ fn targets_come_from_alpha_or_segmentation() {
     assert!((width as f64 - 384.0).abs() <= 3.0, "width {width}");
 
     // A photo: the subject is most of the frame and centred, not a patch of fur.
-    let c = Target::from_file(Path::new("fixtures/chelsea.png")).unwrap();
+    let c = Target::from_file(Path::new("fixtures/chelsea.png"), &SubjectChoice::Auto).unwrap();
     assert_eq!(c.method, SubjectMethod::ColourModel);
     let src_area: f64 = {
         let f = c.frame;
@@ -304,14 +307,14 @@ fn targets_come_from_alpha_or_segmentation() {
             img.put_pixel(x, y, image::Rgba([20, 30, 200, 255]));
         }
     }
-    let t = Target::from_image(&img, Path::new("box.png")).unwrap();
+    let t = Target::from_image(&img, Path::new("box.png"), &SubjectChoice::Auto).unwrap();
     assert_eq!(t.method, SubjectMethod::BorderThreshold);
 }
 
 #[test]
 fn blank_and_corrupt_images_are_clear_errors() {
     let blank = image::RgbaImage::from_pixel(300, 200, image::Rgba([128, 128, 128, 255]));
-    let e = Target::from_image(&blank, Path::new("blank.png")).unwrap_err();
+    let e = Target::from_image(&blank, Path::new("blank.png"), &SubjectChoice::Auto).unwrap_err();
     assert!(matches!(e, TargetError::NoSubject { .. }));
     assert!(e.to_string().contains("blank.png") && e.to_string().contains("no subject"));
 
@@ -320,7 +323,8 @@ fn blank_and_corrupt_images_are_clear_errors() {
         let v = (x * 255 / 400) as u8;
         image::Rgba([v, v, v, 255])
     });
-    let e = Target::from_image(&gradient, Path::new("gradient.png")).unwrap_err();
+    let e =
+        Target::from_image(&gradient, Path::new("gradient.png"), &SubjectChoice::Auto).unwrap_err();
     assert!(e.to_string().contains("smooth shading"), "{e}");
 
     let dir = tempfile::tempdir().unwrap();
@@ -328,12 +332,12 @@ fn blank_and_corrupt_images_are_clear_errors() {
     let mut bytes = std::fs::read("fixtures/horse.png").unwrap();
     bytes.truncate(bytes.len() / 3);
     std::fs::write(&bad, &bytes).unwrap();
-    let e = Target::from_file(&bad).unwrap_err();
+    let e = Target::from_file(&bad, &SubjectChoice::Auto).unwrap_err();
     assert!(matches!(e, TargetError::Decode { .. }), "{e}");
     assert!(e.to_string().contains("broken.png"));
     let text = dir.path().join("notes.png");
     std::fs::write(&text, "hello").unwrap();
-    assert!(Target::from_file(&text).is_err());
+    assert!(Target::from_file(&text, &SubjectChoice::Auto).is_err());
 }
 
 #[test]
@@ -411,6 +415,7 @@ fn quick_params(steps: usize) -> GenerateParams {
 fn pruning_happens_under_the_sparsity_ramp() {
     let source = Source::Image("fixtures/horse.png".into());
     let mut p = quick_params(800);
+    p.init = Init::Tour;
     p.optimize.sparsity = 6000.0;
     let mut counts = Vec::new();
     let g = generate::generate(&source, &p, |e| {
@@ -480,7 +485,10 @@ fn same_seed_same_drawing() {
 #[test]
 fn optimized_curve_is_shorter_and_closer_to_the_edges_than_its_tour() {
     let source = Source::Image("fixtures/horse.png".into());
-    let mut p = GenerateParams::default();
+    let mut p = GenerateParams {
+        init: Init::Tour,
+        ..GenerateParams::default()
+    };
     p.optimize.steps = 800;
     let g = generate::generate(&source, &p, |_| {}).unwrap();
     let before = quality::measure(&g.initial, &g.target);
@@ -566,7 +574,7 @@ const EYE_RADIUS: f64 = 40.0;
 #[test]
 fn a_photo_is_drawn_along_its_features() {
     let path = Path::new("fixtures/chelsea.png");
-    let t = Target::from_file(path).unwrap();
+    let t = Target::from_file(path, &SubjectChoice::Auto).unwrap();
     let near_eye = |p: DVec2| {
         let q = t.frame.to_source(p);
         CHELSEA_EYES
@@ -637,7 +645,7 @@ fn a_blurred_photo_falls_back_to_its_steps_and_outline() {
         .blur(6.0)
         .save(&path)
         .unwrap();
-    let t = Target::from_file(&path).unwrap();
+    let t = Target::from_file(&path, &SubjectChoice::Auto).unwrap();
     assert!(t.is_photo());
     let interior = t.edges.iter().filter(|&&e| e == Edge::Interior).count();
     assert!(interior > 100, "{interior} Canny pixels");

@@ -5,15 +5,20 @@ use std::process::Command;
 use std::time::Instant;
 
 use glam::DVec2;
-use sld::generate::{self, GenerateParams, Source, quality, rng::Rng, tour};
+use sld::generate::{self, GenerateParams, Source, rng::Rng, tour};
 
 #[derive(Debug, clap::Subcommand)]
 pub enum Bench {
-    /// Default `sld generate` runs: wall time and quality of the result against its tour.
+    /// Default `sld generate` runs graded against TSP art in the subject's frame (see
+    /// `sld::generate::grade`): wall time, precision, recall, length, overdraw, outside,
+    /// turning, and the verdict.
     Generate {
-        /// Images to draw.
+        /// Images to draw (each with an alpha channel or a mask at `masks/NAME.png` beside it).
         #[arg(required = true)]
         images: Vec<PathBuf>,
+        /// Also write a contact sheet: every drawing over its faded image, with its verdict.
+        #[arg(long)]
+        sheet: Option<PathBuf>,
     },
     /// Estimator throughput: parse and plan a synthetic job of short moves.
     Estimate {
@@ -63,7 +68,7 @@ pub struct Args {
 
 pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     match args.bench {
-        Bench::Generate { images } => bench_generate(&images),
+        Bench::Generate { images, sheet } => bench_generate(&images, sheet.as_deref()),
         Bench::Tour { sizes } => bench_tour(&sizes),
         Bench::Fit { drawings } => bench_fit(&drawings),
         Bench::Estimate { lines } => bench_estimate(lines),
@@ -72,40 +77,92 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     }
 }
 
-fn bench_generate(images: &[PathBuf]) -> anyhow::Result<()> {
+fn bench_generate(images: &[PathBuf], sheet: Option<&std::path::Path>) -> anyhow::Result<()> {
+    use sld::drawing::sheet::Tile;
+    use sld::generate::grade::{Grader, failures};
     println!(
-        "| image | subject | time (s) | curve→edges px (init → final) | edges→curve px | \
-         length (diagonals) | points | overdraw | turning/100px | inflections/100px |"
+        "| image | subject | time (s) | precision px (TSP art) | recall px (TSP art) | \
+         length diag. (TSP art) | overdraw | outside | turning/diag. | verdict |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
+    let (mut passed, mut clip_art, mut clip_art_passed) = (0, 0, 0);
+    let mut times = Vec::new();
+    let mut tiles = Vec::new();
     for image in images {
+        let name = image.file_name().unwrap_or_default().to_string_lossy();
+        let grader = Grader::open(image)?;
+        let tsp_line = grader.tsp_art(1);
+        let tsp = grader.grade(&tsp_line);
         let params = GenerateParams::default();
         let started = Instant::now();
         let g = generate::generate(&Source::Image(image.clone()), &params, |_| {})?;
         let secs = started.elapsed().as_secs_f64();
-        let a = quality::measure(&g.initial, &g.target);
-        let b = quality::measure(&g.drawing.curve, &g.target);
+        times.push(secs);
+        let curve = &g.drawing.curve;
+        let line: Vec<DVec2> = curve
+            .sample(32 * curve.spans() + 1)
+            .into_iter()
+            .map(|p| grader.to_frame(g.drawing.source.to_source(p)))
+            .collect();
+        let d = grader.grade(&line);
+        let failed = failures(&d, &tsp);
+        let is_clip_art = !g.target.is_photo();
+        let pass = failed.is_empty();
+        passed += usize::from(pass);
+        clip_art += usize::from(is_clip_art);
+        clip_art_passed += usize::from(is_clip_art && pass);
+        let verdict = if pass {
+            "PASS".to_string()
+        } else {
+            format!("fail: {}", failed.join(", "))
+        };
         println!(
-            "| {} | {} | {:.1} | {:.1} → {:.1} | {:.1} → {:.1} | {:.1} → {:.1} | {} → {} | \
-             {:.3} → {:.3} | {:.1} → {:.1} | {:.2} → {:.2} |",
-            image.file_name().unwrap_or_default().to_string_lossy(),
+            "| {name} | {} | {secs:.1} | {:.1} ({:.1}) | {:.1} ({:.1}) | {:.2} ({:.2}) | {:.3} | \
+             {:.3} | {:.1} | {verdict} |",
             g.target.method.name(),
-            secs,
-            a.curve_to_edges_px,
-            b.curve_to_edges_px,
-            a.edges_to_curve_px,
-            b.edges_to_curve_px,
-            a.length_diagonals,
-            b.length_diagonals,
-            a.control_points,
-            b.control_points,
-            a.overdraw,
-            b.overdraw,
-            a.turning_per_100px,
-            b.turning_per_100px,
-            a.inflections_per_100px,
-            b.inflections_per_100px,
+            d.precision_px,
+            tsp.precision_px,
+            d.recall_px,
+            tsp.recall_px,
+            d.length_diagonals,
+            tsp.length_diagonals,
+            d.overdraw,
+            d.outside,
+            d.turning_per_diagonal,
         );
+        if sheet.is_some() {
+            tiles.push(Tile {
+                background: grader.frame_image(),
+                marks: Some(grader.edge_image([80, 160, 255, 110])),
+                lines: vec![(line, tiny_skia::Color::BLACK)],
+                title: format!("{name}  {}", if pass { "PASS" } else { "FAIL" }),
+                detail: format!(
+                    "prec {:.1} rec {:.1} len {:.2}/{:.2} out {:.2} turn {:.0}{}",
+                    d.precision_px,
+                    d.recall_px,
+                    d.length_diagonals,
+                    0.5 * tsp.length_diagonals,
+                    d.outside,
+                    d.turning_per_diagonal,
+                    if pass {
+                        String::new()
+                    } else {
+                        format!(" ({})", failed.join(", "))
+                    }
+                ),
+                pass,
+            });
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    println!(
+        "\n{passed} of {} pass ({clip_art_passed} of {clip_art} clip art); median time {:.1} s",
+        images.len(),
+        times.get(times.len() / 2).copied().unwrap_or(0.0)
+    );
+    if let Some(path) = sheet {
+        sld::drawing::sheet::write_png(&tiles, 360, 5, path)?;
+        println!("contact sheet: {}", path.display());
     }
     Ok(())
 }

@@ -9,7 +9,28 @@ use glam::DVec2;
 use indicatif::{ProgressBar, ProgressStyle};
 use sld::drawing::preview::{self, PreviewOptions};
 use sld::drawing::svg::{self, SvgOptions};
-use sld::generate::{self, Ends, Event, GenerateParams, GuidanceKind, Source, Stage};
+use sld::generate::subject::SubjectChoice;
+use sld::generate::{self, Ends, Event, GenerateParams, GuidanceKind, Init, Source, Stage};
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum InitArg {
+    /// One route through the salient edge fragments (default).
+    Route,
+    /// The paper's stipple points joined by a short tour.
+    Tour,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum SubjectArg {
+    /// The alpha channel, else a flat border's threshold, else the colour model (default).
+    Auto,
+    /// The alpha channel.
+    Alpha,
+    /// A threshold on the distance to the border's colour.
+    Border,
+    /// The photo segmentation (colour model).
+    Photo,
+}
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum GuidanceArg {
@@ -42,10 +63,29 @@ pub struct Args {
     /// Also write a PNG preview coloured from start to end.
     #[arg(long)]
     preview: Option<PathBuf>,
+    /// How the initial curve is made: a route along the edges, or the paper's stipple tour.
+    #[arg(long, value_enum, default_value = "route")]
+    init: InitArg,
+    /// How much of the image's edges to draw, 0 (the outline and the strongest lines) to 1
+    /// (every edge fragment); route initialization only.
+    #[arg(long, default_value_t = generate::DEFAULT_DETAIL)]
+    detail: f64,
+    /// How the subject is found.
+    #[arg(long, value_enum, default_value = "auto", conflicts_with = "mask")]
+    subject: SubjectArg,
+    /// A mask you made (white = subject, the image's size) instead of finding the subject.
+    #[arg(long, conflicts_with = "text")]
+    mask: Option<PathBuf>,
+    /// Weight of the bending energy ∫κ² ds (0 turns it off).
+    #[arg(long)]
+    bending: Option<f64>,
+    /// Draw the subject's outline faintly in the --preview.
+    #[arg(long, requires = "preview")]
+    show_mask: bool,
     /// Random seed: the same seed gives the same drawing.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Initial control points (385; 97 with --text).
+    /// Stipple points of --init tour (385; 97 with --text).
     #[arg(long)]
     points: Option<usize>,
     /// Optimization steps.
@@ -105,6 +145,25 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         GenerateParams::default()
     };
     params.seed = args.seed;
+    if !(0.0..=1.0).contains(&args.detail) {
+        bail!("--detail must be between 0 and 1, got {}", args.detail);
+    }
+    params.detail = args.detail;
+    params.init = match args.init {
+        InitArg::Route => Init::Route,
+        InitArg::Tour => Init::Tour,
+    };
+    params.optimize.steps = match params.init {
+        Init::Route => generate::ROUTE_STEPS,
+        Init::Tour => generate::TOUR_STEPS,
+    };
+    params.subject = match (&args.mask, args.subject) {
+        (Some(path), _) => SubjectChoice::Mask(path.clone()),
+        (None, SubjectArg::Auto) => SubjectChoice::Auto,
+        (None, SubjectArg::Alpha) => SubjectChoice::Alpha,
+        (None, SubjectArg::Border) => SubjectChoice::Border,
+        (None, SubjectArg::Photo) => SubjectChoice::Photo,
+    };
     if let Some(p) = args.points {
         params.points = p;
     }
@@ -117,6 +176,9 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     }
     if let Some(v) = args.shortening {
         o.shortening = v;
+    }
+    if let Some(v) = args.bending {
+        o.bending = v;
     }
     if args.sparsity.is_some() {
         params.sparsity = args.sparsity;
@@ -161,7 +223,10 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let started = Instant::now();
     let result = generate::generate(&source, &params, |event| match event {
         Event::Stage(Stage::Target) => bar.set_message("finding the subject"),
-        Event::Stage(Stage::Initialize) => bar.set_message("stippling and tour"),
+        Event::Stage(Stage::Initialize) => bar.set_message(match params.init {
+            Init::Route => "routing the line along the edges",
+            Init::Tour => "stippling and tour",
+        }),
         Event::Step(report, _) => {
             if report.step % 10 == 0 || report.step + 1 == report.steps {
                 let terms: Vec<String> = report
@@ -185,6 +250,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         let options = PreviewOptions {
             size_px: 1024,
             gradient: true,
+            mask: args.show_mask.then(|| result.target.mask.clone()),
             ..PreviewOptions::default()
         };
         preview::write_png(drawing, path, &options)

@@ -50,6 +50,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         overlay,
         gradient: args.gradient,
         control_points: args.control_points,
+        mask: None,
     };
     preview::write_png(&drawing, &args.output, &options)?;
     if !ctx.quiet {

@@ -6,6 +6,7 @@
 //! (`curve.weights[3]`), and writing goes through a temporary file and a rename.
 
 pub mod preview;
+pub mod sheet;
 pub mod svg;
 
 use std::collections::BTreeMap;

@@ -21,6 +21,9 @@ pub struct PreviewOptions {
     pub gradient: bool,
     /// Draw the control polygon and the control points (dot area ∝ weight).
     pub control_points: bool,
+    /// The subject's mask on the drawing's canvas (row-major): its outline is drawn faintly,
+    /// so a user sees why the line went where it went.
+    pub mask: Option<Vec<bool>>,
 }
 
 /// Colour stops of the start-to-end gradient (dark blue, magenta, orange).
@@ -68,6 +71,9 @@ pub fn render(drawing: &Drawing, options: &PreviewOptions) -> Pixmap {
         .map(|i| drawing.stroke_width_source_px(i as f64 / (m - 1) as f64) as f32)
         .collect();
 
+    if let Some(mask) = &options.mask {
+        draw_mask_outline(&mut pixmap, drawing, mask, view);
+    }
     if options.control_points {
         draw_control_points(&mut pixmap, drawing, view, zoom);
     }
@@ -141,6 +147,36 @@ fn polyline_path(points: &[DVec2]) -> Option<tiny_skia::Path> {
         pb.line_to(p.x as f32, p.y as f32);
     }
     pb.finish()
+}
+
+/// The boundary pixels of a canvas mask as faint dots in the source frame.
+fn draw_mask_outline(pixmap: &mut Pixmap, drawing: &Drawing, mask: &[bool], view: Transform) {
+    let w = drawing.canvas.width as usize;
+    let h = mask.len() / w.max(1);
+    let mut paint = Paint::default();
+    paint.set_color(Color::from_rgba8(90, 150, 230, 110));
+    let side = drawing.source.scale as f32;
+    let at = |x: usize, y: usize| mask[y * w + x];
+    for y in 0..h {
+        for x in 0..w {
+            let edge = at(x, y)
+                && (x == 0
+                    || y == 0
+                    || x + 1 == w
+                    || y + 1 == h
+                    || !at(x - 1, y)
+                    || !at(x + 1, y)
+                    || !at(x, y - 1)
+                    || !at(x, y + 1));
+            if !edge {
+                continue;
+            }
+            let p = drawing.source.to_source(DVec2::new(x as f64, y as f64));
+            if let Some(r) = tiny_skia::Rect::from_xywh(p.x as f32, p.y as f32, side, side) {
+                pixmap.fill_rect(r, &paint, view, None);
+            }
+        }
+    }
 }
 
 fn draw_control_points(pixmap: &mut Pixmap, drawing: &Drawing, view: Transform, zoom: f32) {

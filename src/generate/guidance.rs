@@ -9,11 +9,12 @@
 
 use glam::DVec2;
 
+use super::edges::Edge;
 use super::field::Field;
 use super::losses;
 use super::raster::{Rendered, SoftRaster, tone_loss};
 use super::rng::Rng;
-use super::target::{Edge, Target};
+use super::target::Target;
 
 /// The samples a guidance term sees at one step.
 pub struct SampleView<'a> {

@@ -22,6 +22,35 @@ pub fn length(samples: &[DVec2], weight: f64, grad: &mut [DVec2]) -> f64 {
     total
 }
 
+/// Bending energy `∫κ² ds`, discretized at each interior sample `i` as
+/// `‖t_i − t_{i−1}‖² / m_i`, with `t` the unit directions of the segments on either side and
+/// `m_i` half their summed length (‖Δt‖² = 2 − 2 cos θ ≈ θ², and θ/m ≈ κ). Smooth everywhere,
+/// so its gradient is exact; samples closer than 1e-9 px contribute nothing.
+pub fn bending(samples: &[DVec2], weight: f64, grad: &mut [DVec2]) -> f64 {
+    let mut total = 0.0;
+    for i in 1..samples.len().saturating_sub(1) {
+        let (e0, e1) = (samples[i] - samples[i - 1], samples[i + 1] - samples[i]);
+        let (l0, l1) = (e0.length(), e1.length());
+        if l0 < 1e-9 || l1 < 1e-9 {
+            continue;
+        }
+        let (t0, t1) = (e0 / l0, e1 / l1);
+        let dt = t1 - t0;
+        let m = 0.5 * (l0 + l1);
+        let k = dt.length_squared() / m;
+        total += k;
+        // ∂K/∂e1 = (2/m)(I − t1 t1ᵀ)(t1 − t0)/l1 − K/(2m) t1, and the same for e0 with the
+        // sign of Δt reversed.
+        let project = |t: DVec2, v: DVec2| v - t * t.dot(v);
+        let g1 = 2.0 / m * project(t1, dt) / l1 - 0.5 * k / m * t1;
+        let g0 = -2.0 / m * project(t0, dt) / l0 - 0.5 * k / m * t0;
+        grad[i + 1] += weight * g1;
+        grad[i] += weight * (g0 - g1);
+        grad[i - 1] -= weight * g0;
+    }
+    total
+}
+
 /// Attraction to edges: the line integral `Σ ℓ_i · DT(m_i)` of the edge map's distance
 /// transform at segment midpoints `m_i` with lengths `ℓ_i`.
 pub fn attraction(samples: &[DVec2], dt: &Field, weight: f64, grad: &mut [DVec2]) -> f64 {

@@ -5,17 +5,24 @@
 //! [`guidance::Guidance`] term plus the paper's regularizers ([`losses`]). [`quality`] measures
 //! the result against its initialization.
 
+pub mod edge_graph;
+pub mod edges;
 pub mod field;
+pub mod grade;
 pub mod grid;
 pub mod guidance;
+pub mod imageops;
+pub mod letters;
 pub mod losses;
 pub mod optimize;
 pub mod quality;
 pub mod raster;
 pub mod rng;
+pub mod route;
 #[cfg(feature = "sds")]
 pub mod sds;
 pub mod stipple;
+pub mod subject;
 pub mod target;
 pub mod tour;
 
@@ -34,7 +41,8 @@ use guidance::{
 use optimize::{OptimizeParams, StepReport};
 use raster::SoftRaster;
 use rng::Rng;
-use target::{SubjectMethod, Target, TargetError};
+use subject::{SubjectChoice, SubjectMethod};
+use target::{Target, TargetError};
 
 /// The font used for `--text` when none is given (Liberation Serif, SIL OFL 1.1).
 pub const DEFAULT_FONT: &[u8] = include_bytes!("../../fixtures/fonts/LiberationSerif-Regular.ttf");
@@ -84,6 +92,15 @@ pub enum Ends {
     Horizontal,
 }
 
+/// How the initial curve is made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Init {
+    /// One route through the salient edge fragments ([`route`]), the default.
+    Route,
+    /// The paper's stipple points joined by a short tour.
+    Tour,
+}
+
 /// Which guidance pulls the curve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GuidanceKind {
@@ -112,6 +129,11 @@ pub struct SdsParams {
 /// Every generator setting.
 #[derive(Debug, Clone)]
 pub struct GenerateParams {
+    pub init: Init,
+    /// How much of the image's edges the route draws, 0 (the outline and the strongest lines)
+    /// to 1 (every fragment).
+    pub detail: f64,
+    /// Stipple points of the tour initialization.
     pub points: usize,
     pub seed: u64,
     pub ends: Ends,
@@ -126,6 +148,8 @@ pub struct GenerateParams {
     /// (1000) for everything else.
     pub sparsity: Option<f64>,
     pub optimize: OptimizeParams,
+    /// How the subject is found.
+    pub subject: SubjectChoice,
     #[cfg(feature = "sds")]
     pub sds: Option<SdsParams>,
 }
@@ -133,6 +157,8 @@ pub struct GenerateParams {
 impl Default for GenerateParams {
     fn default() -> Self {
         GenerateParams {
+            init: Init::Route,
+            detail: DEFAULT_DETAIL,
             points: 385,
             seed: 1,
             ends: Ends::Free,
@@ -142,12 +168,27 @@ impl Default for GenerateParams {
             coverage: 0.05,
             interior_weight: None,
             sparsity: None,
-            optimize: OptimizeParams::default(),
+            optimize: OptimizeParams {
+                steps: ROUTE_STEPS,
+                ..OptimizeParams::default()
+            },
+            subject: SubjectChoice::Auto,
             #[cfg(feature = "sds")]
             sds: None,
         }
     }
 }
+
+/// The default `--detail`.
+pub const DEFAULT_DETAIL: f64 = 0.5;
+/// Optimization steps after a route initialization: the route already lies on the edges, so
+/// the optimizer only smooths and thins it.
+pub const ROUTE_STEPS: usize = 400;
+/// Optimization steps after a tour initialization (the paper's schedule, calibrated in
+/// BENCHMARKS.md).
+pub const TOUR_STEPS: usize = 1500;
+/// Control points of a route's initial curve are this far apart (canvas px).
+pub const ROUTE_SPACING: f64 = 5.0;
 
 /// Final λ_sparse for photos. Their edge maps are thin dark lines, which hold the weights
 /// less than a clip-art outline does: at the default 1000, chelsea.png kept 14–32 of 385
@@ -167,12 +208,15 @@ impl GenerateParams {
         }
     }
 
-    /// The paper's calligraphy settings for letters: 97 points, λ_sparse 1000.
+    /// The paper's calligraphy settings for letters: a tour through 97 points, λ_sparse 1000
+    /// (`sld generate --text` routes the letter's outline unless `--init tour` asks for this).
     pub fn calligraphy() -> Self {
         let mut p = GenerateParams {
+            init: Init::Tour,
             points: 97,
             ..GenerateParams::default()
         };
+        p.optimize.steps = TOUR_STEPS;
         p.optimize.sparsity = 1000.0;
         p
     }
@@ -201,14 +245,17 @@ pub enum Event<'a> {
 }
 
 /// Finds the target of `source`, with its name and content hash for provenance.
-pub fn load_target(source: &Source) -> Result<(Target, String, String), GenerateError> {
+pub fn load_target(
+    source: &Source,
+    subject: &SubjectChoice,
+) -> Result<(Target, String, String), GenerateError> {
     match source {
         Source::Image(path) => {
             let bytes = std::fs::read(path).map_err(|e| GenerateError::Io {
                 path: path.clone(),
                 source: e,
             })?;
-            let target = Target::from_file(path)?;
+            let target = Target::from_file(path, subject)?;
             let name = path.file_name().map_or_else(
                 || path.display().to_string(),
                 |n| n.to_string_lossy().into_owned(),
@@ -226,9 +273,9 @@ pub fn load_target(source: &Source) -> Result<(Target, String, String), Generate
                 ),
                 None => (DEFAULT_FONT.to_vec(), "Liberation Serif".to_string()),
             };
-            let image = target::render_text(text, &bytes)?;
+            let image = letters::render_text(text, &bytes)?;
             let label = format!("text {text:?} in {font_name}");
-            let target = Target::from_image(&image, Path::new(&label))?;
+            let target = Target::from_image(&image, Path::new(&label), subject)?;
             Ok((target, label, hex(&Sha256::digest(&bytes))))
         }
     }
@@ -238,7 +285,84 @@ fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// The initial curve: stipple points joined by a tour, honouring the end conditions.
+/// The initial curve by `params.init`, honouring the end conditions. A route initialization
+/// also narrows the target's edges to the fragments it chose, so the guidance pulls toward
+/// what the route draws and nothing else.
+pub fn initialize(
+    target: &mut Target,
+    params: &GenerateParams,
+    rng: &mut Rng,
+) -> Result<Urbs, GenerateError> {
+    match params.init {
+        Init::Tour => initial_curve(target, params.points, params.ends, rng),
+        Init::Route => route_curve(target, params.detail, params.ends),
+    }
+}
+
+/// The route initialization: fragments chosen by `detail`, one route through them, its
+/// points every [`ROUTE_SPACING`] px as control points.
+pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs, GenerateError> {
+    let fragments = edge_graph::trace(target);
+    let chosen = route::select(&fragments, detail, target);
+    if chosen.is_empty() {
+        return Err(GenerateError::Parameter(
+            "no edge fragment to draw at this --detail".into(),
+        ));
+    }
+    let to_canvas = |p: DVec2| (p - DVec2::from(target.frame.offset)) / target.frame.scale;
+    let lead = 12.0;
+    let route_ends = match ends {
+        Ends::Free => route::RouteEnds::Free,
+        Ends::Fixed { start, end } => route::RouteEnds::Fixed {
+            start: to_canvas(start),
+            end: to_canvas(end),
+        },
+        Ends::Horizontal => {
+            let (lo, hi) = horizontal_span(target);
+            let mid = 0.5 * (lo.y + hi.y);
+            route::RouteEnds::Fixed {
+                start: DVec2::new(lo.x - lead, mid),
+                end: DVec2::new(hi.x + lead, mid),
+            }
+        }
+    };
+    let line = route::plan(target, &fragments, &chosen, route_ends);
+    target.keep_edges(chosen.iter().map(|&i| &fragments[i]));
+    let points = quality::resample(&line, ROUTE_SPACING);
+    let mut points = points;
+    if let Some(&last) = line.last()
+        && points.last().is_none_or(|p| p.distance(last) > 1e-9)
+    {
+        points.push(last);
+    }
+    let curve = match ends {
+        Ends::Free => {
+            while points.len() < crate::curve::MIN_POINTS {
+                points.push(*points.last().expect("a route has points"));
+            }
+            Urbs::new(points)?
+        }
+        Ends::Fixed { .. } => Urbs::clamped(points)?,
+        Ends::Horizontal => {
+            let start = points[0] - DVec2::new(lead, 0.0);
+            let end = points[points.len() - 1] + DVec2::new(lead, 0.0);
+            Urbs::horizontal_ends(start, points[1..points.len() - 1].to_vec(), end, lead)?
+        }
+    };
+    Ok(curve)
+}
+
+/// The subject's horizontal extent on the canvas (its mask's bounding box).
+fn horizontal_span(target: &Target) -> (DVec2, DVec2) {
+    let n = target.canvas.width as usize;
+    let pts: Vec<DVec2> = (0..target.mask.len())
+        .filter(|&i| target.mask[i])
+        .map(|i| DVec2::new((i % n) as f64 + 0.5, (i / n) as f64 + 0.5))
+        .collect();
+    crate::curve::bounds_of(&pts)
+}
+
+/// The tour initialization: stipple points joined by a tour, honouring the end conditions.
 pub fn initial_curve(
     target: &Target,
     points: usize,
@@ -346,10 +470,10 @@ pub fn generate(
     mut events: impl FnMut(Event),
 ) -> Result<Generated, GenerateError> {
     events(Event::Stage(Stage::Target));
-    let (target, name, sha) = load_target(source)?;
+    let (mut target, name, sha) = load_target(source, &params.subject)?;
     let mut rng = Rng::new(params.seed);
     events(Event::Stage(Stage::Initialize));
-    let mut curve = initial_curve(&target, params.points, params.ends, &mut rng)?;
+    let mut curve = initialize(&mut target, params, &mut rng)?;
     if params.varying_width {
         curve = curve.with_uniform_widths(1.0)?;
     }
@@ -395,8 +519,12 @@ fn parameter_record(p: &GenerateParams, target: &Target) -> BTreeMap<String, ser
         #[cfg(feature = "sds")]
         GuidanceKind::Sds => "sds",
     };
+    let init = match p.init {
+        Init::Route => json!({"route": {"detail": p.detail}}),
+        Init::Tour => json!({"tour": {"points": p.points}}),
+    };
     let record = [
-        ("points", json!(p.points)),
+        ("init", init),
         ("ends", ends),
         ("varying_width", json!(p.varying_width)),
         ("guidance", json!(guidance)),
@@ -405,6 +533,7 @@ fn parameter_record(p: &GenerateParams, target: &Target) -> BTreeMap<String, ser
         ("interior_weight", json!(p.interior_weight)),
         ("subject", json!(target.method.name())),
         ("steps", json!(o.steps)),
+        ("bending", json!(o.bending)),
         ("samples", json!(o.samples)),
         ("repulsion", json!(o.repulsion)),
         ("shortening", json!(o.shortening)),

@@ -21,6 +21,8 @@ pub struct OptimizeParams {
     /// Repulsion support d₀, canvas px.
     pub repulsion_radius: f64,
     pub shortening: f64,
+    /// Weight of the bending energy ∫κ² ds (0: off, as in the paper).
+    pub bending: f64,
     /// λ_sparse at the end of its linear ramp from 0.
     pub sparsity: f64,
     pub weight_range: (f64, f64),
@@ -39,6 +41,7 @@ impl Default for OptimizeParams {
             repulsion: 0.004,
             repulsion_radius: 25.0,
             shortening: 0.1,
+            bending: DEFAULT_BENDING,
             sparsity: 1000.0,
             weight_range: (0.001, 1.0),
             prune_below: 0.002,
@@ -46,6 +49,9 @@ impl Default for OptimizeParams {
         }
     }
 }
+
+/// The bending weight of default drawings (see BENCHMARKS.md for its calibration).
+pub const DEFAULT_BENDING: f64 = 20.0;
 
 /// What one step reports.
 #[derive(Debug, Clone)]
@@ -131,6 +137,10 @@ pub fn loss_and_gradient(
     if params.shortening > 0.0 {
         let l = losses::length(&samples.positions, params.shortening, &mut grad_pos);
         terms.push(("length", params.shortening * l));
+    }
+    if params.bending > 0.0 {
+        let b = losses::bending(&samples.positions, params.bending, &mut grad_pos);
+        terms.push(("bending", params.bending * b));
     }
     let mut grad = CurveGradient::zeros(curve);
     curve.backprop_samples(basis, &samples, &grad_pos, grad_w.as_deref(), &mut grad);

@@ -29,7 +29,7 @@ pub struct Quality {
 }
 
 /// Arc-length resampling of a dense polyline at `step` px.
-fn resample(points: &[DVec2], step: f64) -> Vec<DVec2> {
+pub fn resample(points: &[DVec2], step: f64) -> Vec<DVec2> {
     let mut out = vec![points[0]];
     let mut carry = 0.0;
     for w in points.windows(2) {
@@ -62,8 +62,28 @@ pub fn measure(curve: &Urbs, target: &Target) -> Quality {
         .map(|(q, _)| grid.nearest(&fine, *q).map_or(0.0, |(_, d2)| d2.sqrt()))
         .sum::<f64>()
         / edges.len().max(1) as f64;
-    // Overdraw: a 1 px sample with another sample more than 8 px away along the curve within
-    // 2 px of it, running parallel (|cos| > 0.9).
+    let overdrawn = overdraw(&fine, &grid);
+    let (turning, inflections) = turning(&resample(&dense, 4.0));
+    let per100 = 100.0 / length.max(1e-9);
+    Quality {
+        curve_to_edges_px: precision,
+        edges_to_curve_px: recall,
+        length_px: length,
+        length_diagonals: length / (target.canvas.width as f64 * std::f64::consts::SQRT_2),
+        control_points: curve.len(),
+        overdraw: overdrawn,
+        turning_per_100px: turning * per100,
+        inflections_per_100px: inflections as f64 * per100,
+    }
+}
+
+/// Overdraw of a 1-px resampling (`grid` over it, cells of any size ≥ 2 px): the fraction of
+/// samples with another sample more than 8 px away along the curve within 2 px of it, running
+/// parallel (|cos| > 0.9).
+pub fn overdraw(fine: &[DVec2], grid: &PointGrid) -> f64 {
+    if fine.is_empty() {
+        return 0.0;
+    }
     let tangent = |i: usize| {
         let (a, b) = (fine[i.saturating_sub(1)], fine[(i + 1).min(fine.len() - 1)]);
         (b - a).normalize_or_zero()
@@ -84,7 +104,12 @@ pub fn measure(curve: &Urbs, target: &Target) -> Quality {
             hit
         })
         .count();
-    let coarse = resample(&dense, 4.0);
+    overdrawn as f64 / fine.len() as f64
+}
+
+/// Total absolute turning (radians) of a polyline and its inflections (sign changes of turns
+/// over 0.02 rad).
+pub fn turning(coarse: &[DVec2]) -> (f64, usize) {
     let mut turning = 0.0;
     let mut inflections = 0;
     let mut last_sign = 0.0;
@@ -100,15 +125,5 @@ pub fn measure(curve: &Urbs, target: &Target) -> Quality {
             last_sign = s;
         }
     }
-    let per100 = 100.0 / length.max(1e-9);
-    Quality {
-        curve_to_edges_px: precision,
-        edges_to_curve_px: recall,
-        length_px: length,
-        length_diagonals: length / (target.canvas.width as f64 * std::f64::consts::SQRT_2),
-        control_points: curve.len(),
-        overdraw: overdrawn as f64 / fine.len() as f64,
-        turning_per_100px: turning * per100,
-        inflections_per_100px: inflections as f64 * per100,
-    }
+    (turning, inflections)
 }

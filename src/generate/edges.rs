@@ -1,0 +1,463 @@
+//! Edge maps on the canvas: what the line should draw. Clean images use Canny plus the
+//! subject's outline (section 10 of the method); photos the dark lines a sketch would draw
+//! (a difference of Gaussians with hysteresis, thinned to centre lines) plus the stretches of
+//! outline an image edge backs (see `EdgeSettings`).
+
+use super::field::Field;
+use super::imageops::{
+    components, dilate, distance_field, field_to_gray, from_gray, sobel, thin, to_gray,
+};
+use super::target::CANVAS;
+
+/// Kind of an edge pixel; each kind has its own weight in the coverage term.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Edge {
+    None,
+    /// An intensity step inside the subject (Canny).
+    Interior,
+    /// A photo's dark line (eyes, mouths, stripes), the strokes an artist draws first.
+    Line,
+    /// The subject's outline.
+    Contour,
+}
+
+/// How edges are detected. Clean images (alpha, flat backgrounds) draw what an artist would
+/// ink: the outline; strokes (a clip art's dark outlines, line art, a zebra's stripes, light
+/// letters on a dark sign) as their centre lines, found by morphological top-hats; and Canny's
+/// colour steps between patches — each kept only where no edge of a higher kind already runs
+/// within a few pixels, so a stroke is one line, not its two sides, and a patch's dark outline
+/// is not doubled. Photos draw what a sketch of them would: their texture (fur, grain) makes
+/// Canny steps a meander of short strokes, and their mask is a guess. There the interior
+/// edges are the photo's dark lines (eyes, nose and mouth, stripes; [`dark_lines`]) at two
+/// scales, and the outline counts only where a Canny edge backs it (thresholds at a percentile
+/// of the gradient in the mask), in runs long enough to be the subject's silhouette.
+#[derive(Debug, Clone, Copy)]
+pub struct EdgeSettings {
+    /// Canny's σ.
+    sigma: f64,
+    /// `Some(p)`: Canny's high threshold is the p-th percentile of the gradient in the mask.
+    percentile: Option<f64>,
+    /// Whether Canny's steps are interior edges (else they only back the outline).
+    canny_interior: bool,
+    /// Interior fragments smaller than this (pixels) are dropped unless they touch the outline.
+    min_fragment: usize,
+    /// Dark lines, each scale with its σ, as interior edges (photos).
+    dark_lines: &'static [DarkLines],
+    /// Strokes found by top-hats, drawn as their centre lines (clean images).
+    strokes: Option<Strokes>,
+    /// `Some(min)`: the outline only within 3 px of a Canny edge, in runs of at least `min` px.
+    backed_outline: Option<usize>,
+    /// Interior edges count this far (px) outside the mask.
+    reach: u8,
+}
+
+/// Strokes by morphological top-hats: a closing (opening) by a disc of `radius` removes dark
+/// (light) structures narrower than its diameter; what it removed, deeper than `low` with a
+/// part deeper than `high` (luminance, 0–1), is a stroke.
+#[derive(Debug, Clone, Copy)]
+struct Strokes {
+    radius: u8,
+    low: f64,
+    high: f64,
+}
+
+impl EdgeSettings {
+    /// The settings for a photo or a clean image.
+    pub fn new(photo: bool) -> Self {
+        match photo {
+            true => EdgeSettings {
+                sigma: 4.0,
+                percentile: Some(0.88),
+                canny_interior: false,
+                min_fragment: 30,
+                dark_lines: &PHOTO_LINES,
+                strokes: None,
+                backed_outline: Some(80),
+                // The mask of a photo can cut through a feature (an eye at the cheek's edge).
+                reach: 24,
+            },
+            false => EdgeSettings::CLEAN,
+        }
+    }
+
+    /// Clean images: strokes up to 16 px wide and 0.18 deep (black letters on red), Canny (σ = 2, thresholds 8 and 24), fragments
+    /// of 40 px, the outline.
+    pub const CLEAN: EdgeSettings = EdgeSettings {
+        sigma: 2.0,
+        percentile: None,
+        canny_interior: true,
+        min_fragment: 40,
+        dark_lines: &[],
+        strokes: Some(Strokes {
+            radius: 8,
+            low: 0.08,
+            high: 0.18,
+        }),
+        backed_outline: None,
+        reach: 4,
+    };
+}
+
+/// Settings of [`dark_lines`]: the inner scale σ and the hysteresis thresholds on the
+/// luminance drop (0–1) across a line.
+#[derive(Debug, Clone, Copy)]
+struct DarkLines {
+    sigma: f64,
+    low: f64,
+    high: f64,
+}
+
+/// Photos' dark lines: σ = 3 px holds an eye's rim; σ = 5 px a nose, a mouth and a tabby's
+/// stripes. The high threshold 0.06 was measured on chelsea.png: 0.045 also keeps cheek
+/// markings that pull the line across the face, 0.07 loses the stripes.
+const PHOTO_LINES: [DarkLines; 2] = [
+    DarkLines {
+        sigma: 3.0,
+        low: 0.02,
+        high: 0.06,
+    },
+    DarkLines {
+        sigma: 5.0,
+        low: 0.02,
+        high: 0.06,
+    },
+];
+
+/// Fewer edge pixels than this in a photo's edge map (a third of an eye's rim) and it is drawn
+/// with the clean-image edges.
+pub const MIN_PHOTO_EDGES: usize = 100;
+
+/// A stroke's centre line closer than this (px) to the outline is the outline's own ink (a
+/// clip art's dark contour, a thin leg): the outline draws it.
+const STROKE_NEAR_OUTLINE: f64 = 7.0;
+/// A stroke closer than this to one of the figure's polarity is the paper between two of them
+/// (a zebra's white stripe), not a stroke of its own.
+const LIGHT_NEAR_DARK: f64 = 12.0;
+/// Light strokes are the figure when their centre lines are this many times longer than the
+/// dark ones'.
+const LIGHT_FIGURE: f64 = 1.5;
+/// A colour step within this distance of a stroke's ink is the stroke's side.
+const STEP_NEAR_STROKE: u8 = 2;
+
+/// An edge map: each canvas pixel's kind and its strength (the luminance contrast across it,
+/// 0–1; 1 for the outline), which weighs how salient its fragment is.
+#[derive(Debug, Clone)]
+pub struct EdgeMap {
+    pub kinds: Vec<Edge>,
+    pub strength: Vec<f32>,
+}
+
+/// The edge map: the 1-px mask contour (section 10 of the method) except where the mask is
+/// cut by the image's frame, strokes' centre lines, and interior steps (Canny) or a photo's
+/// dark lines inside the mask dilated by the reach, short fragments dropped.
+pub fn edge_map(
+    gray: &Field,
+    mask: &[bool],
+    opaque: &[bool],
+    on_frame: &[bool],
+    settings: EdgeSettings,
+) -> EdgeMap {
+    let n = CANVAS;
+    let outline: Vec<bool> = (0..n * n)
+        .map(|i| {
+            let (x, y) = (i % n, i / n);
+            mask[i]
+                && !on_frame[i]
+                && (x == 0
+                    || y == 0
+                    || x == n - 1
+                    || y == n - 1
+                    || !mask[i - 1]
+                    || !mask[i + 1]
+                    || !mask[i - n]
+                    || !mask[i + n])
+        })
+        .collect();
+    let pre = gray.blur((settings.sigma * settings.sigma - 1.96).max(0.0).sqrt());
+    let gradient = sobel(&pre.blur(1.4));
+    let (low, high) = match settings.percentile {
+        None => (8.0, 24.0),
+        Some(p) => {
+            let mut g: Vec<f64> = (0..n * n)
+                .filter(|&i| mask[i])
+                .map(|i| gradient[i])
+                .collect();
+            g.sort_by(f64::total_cmp);
+            let high = g[((g.len() as f64 * p) as usize).min(g.len().saturating_sub(1))];
+            // A floor keeps smooth shading (a gradient) from being read as edges.
+            let high = high.max(30.0);
+            (0.4 * high as f32, high as f32)
+        }
+    };
+    let canny = from_gray(&imageproc::edges::canny(
+        &field_to_gray(&pre),
+        low,
+        high.max(low),
+    ));
+    // Strokes of ink that make up the subject are drawn along their centre lines.
+    let (outline, ink_centres) = if settings.strokes.is_some() {
+        stroke_outline(opaque, &outline, n)
+    } else {
+        (outline, vec![false; n * n])
+    };
+    let contour: Vec<bool> = match settings.backed_outline {
+        None => outline,
+        Some(min_run) => {
+            let near = dilate_square(&canny, n, 3);
+            let backed: Vec<bool> = (0..n * n).map(|i| outline[i] && near[i]).collect();
+            long_runs(&backed, n, min_run)
+        }
+    };
+    let grown = dilate(mask, n, settings.reach);
+    let near_contour = dilate_square(&contour, n, 2);
+    let mut lines = vec![false; n * n];
+    let mut depth = vec![0.0f64; n * n];
+    for &scale in settings.dark_lines {
+        let (found, response) = dark_lines(gray, scale);
+        for i in 0..n * n {
+            lines[i] |= found[i];
+            depth[i] = depth[i].max(response[i]);
+        }
+    }
+    let mut lines = thin(&lines, n);
+    for i in 0..n * n {
+        if ink_centres[i] {
+            lines[i] = true;
+            depth[i] = 1.0;
+        }
+    }
+    let mut stroke_ink = vec![false; n * n];
+    if let Some(strokes) = settings.strokes {
+        let to_outline = distance_field(&contour, n);
+        let (dark, dark_depth) = top_hat(gray, strokes, true);
+        let dark_centre = thin(&dark, n);
+        let to_dark = distance_field(&dark_centre, n);
+        let (light, light_depth) = top_hat(gray, strokes, false);
+        let light_centre = thin(&light, n);
+        let to_light = distance_field(&light_centre, n);
+        // Ink is dark, but where light strokes are the larger part (white letters on a dark
+        // sign, whose thin dark gaps are only paper between them) they are the figure.
+        let length = |c: &[bool]| (0..n * n).filter(|&i| c[i] && mask[i]).count();
+        let light_figure =
+            length(&light_centre) as f64 > LIGHT_FIGURE * length(&dark_centre) as f64;
+        for i in 0..n * n {
+            let away = to_outline.data[i] >= STROKE_NEAR_OUTLINE && !ink_centres[i];
+            let dark_kept = !light_figure || to_light.data[i] >= LIGHT_NEAR_DARK;
+            let light_kept = light_figure || to_dark.data[i] >= LIGHT_NEAR_DARK;
+            if dark_centre[i] && away && dark_kept {
+                lines[i] = true;
+                depth[i] = dark_depth[i];
+            } else if light_centre[i] && away && light_kept {
+                lines[i] = true;
+                depth[i] = light_depth[i];
+            }
+            stroke_ink[i] = (dark[i] && dark_kept) || (light[i] && light_kept);
+        }
+        stroke_ink = dilate(&stroke_ink, n, STEP_NEAR_STROKE);
+    }
+    let interior: Vec<bool> = (0..n * n)
+        .map(|i| {
+            let step = settings.canny_interior && canny[i] && !stroke_ink[i];
+            (step || lines[i]) && grown[i]
+        })
+        .collect();
+    let (labels, size) = components(&interior, n);
+    let touches: std::collections::HashSet<u32> = (0..n * n)
+        .filter(|&i| labels[i] > 0 && near_contour[i])
+        .map(|i| labels[i])
+        .collect();
+    let mut kinds = vec![Edge::None; n * n];
+    let mut strength = vec![0.0f32; n * n];
+    for i in 0..n * n {
+        let l = labels[i];
+        if on_frame[i] {
+            continue;
+        }
+        if contour[i] {
+            kinds[i] = Edge::Contour;
+            strength[i] = 1.0;
+        } else if l > 0 && (size[&l] >= settings.min_fragment || touches.contains(&l)) {
+            if lines[i] {
+                kinds[i] = Edge::Line;
+                strength[i] = depth[i].min(1.0) as f32;
+            } else {
+                kinds[i] = Edge::Interior;
+                // Sobel of a unit step blurred by σ: 8 · 255 / (σ √(2π)) per unit of luminance.
+                let unit = 8.0 * 255.0 / (settings.sigma * (2.0 * std::f64::consts::PI).sqrt());
+                strength[i] = (gradient[i] / unit).min(1.0) as f32;
+            }
+        }
+    }
+    EdgeMap { kinds, strength }
+}
+
+/// A part of the subject thinner than `2 · LINE_ART_RADIUS` px is a stroke of ink.
+const LINE_ART_RADIUS: u8 = 6;
+/// A part whose area is mostly strokes is line art (a hand drawn in outline, a bicycle's
+/// tubes): its strokes are drawn once, along their centre lines, not around both sides.
+const LINE_ART_FRACTION: f64 = 0.5;
+/// Strokes thinner than `2 · HAIRLINE_RADIUS` px (legs of an insect, whiskers) are drawn by
+/// their centre line in any subject.
+const HAIRLINE_RADIUS: u8 = 3;
+
+/// The outline to draw and the line-art strokes' centre lines: strokes of ink — the thin parts
+/// of line-art parts, and hairlines anywhere — are drawn once along their centre lines, not
+/// around both sides, so the outline loses them (a hairline's centre line joins it). `mask` is the subject's own pixels (a hand
+/// drawn in outline is all strokes, though its filled silhouette is not).
+fn stroke_outline(mask: &[bool], outline: &[bool], n: usize) -> (Vec<bool>, Vec<bool>) {
+    let opened = |r: u8| {
+        from_gray(&imageproc::morphology::open(
+            &to_gray(mask, n),
+            imageproc::distance_transform::Norm::L2,
+            r,
+        ))
+    };
+    let (wide, fat) = (opened(LINE_ART_RADIUS), opened(HAIRLINE_RADIUS));
+    let (labels, sizes) = components(mask, n);
+    let mut thin_area = std::collections::HashMap::new();
+    for i in 0..n * n {
+        if mask[i] && !wide[i] {
+            *thin_area.entry(labels[i]).or_insert(0usize) += 1;
+        }
+    }
+    let line_art = |l: u32| {
+        thin_area.get(&l).copied().unwrap_or(0) as f64 >= LINE_ART_FRACTION * sizes[&l] as f64
+    };
+    let stroke: Vec<bool> = (0..n * n)
+        .map(|i| mask[i] && ((!wide[i] && line_art(labels[i])) || !fat[i]))
+        .collect();
+    // Only strokes long enough to be lines (not a corner the opening rounded off).
+    let stroke = long_runs(&stroke, n, 4 * LINE_ART_RADIUS as usize);
+    let centre = thin(&stroke, n);
+    let near_stroke = dilate(&stroke, n, 1);
+    // A hairline is part of the silhouette (a leg, a tail): its centre line is outline, always
+    // drawn; line art's strokes are lines, chosen by salience like any other.
+    let hairline: Vec<bool> = (0..n * n)
+        .map(|i| stroke[i] && !fat[i] && !line_art(labels[i]))
+        .collect();
+    let hairline = dilate(&hairline, n, 1);
+    let kept = (0..n * n)
+        .map(|i| (outline[i] && !near_stroke[i]) || (centre[i] && hairline[i]))
+        .collect();
+    let lines = (0..n * n).map(|i| centre[i] && !hairline[i]).collect();
+    (kept, lines)
+}
+
+/// Strokes of one polarity by a top-hat (dark: closing − image; light: image − opening) with
+/// hysteresis; returns the stroke pixels and the top-hat depth.
+fn top_hat(gray: &Field, strokes: Strokes, dark: bool) -> (Vec<bool>, Vec<f64>) {
+    use imageproc::morphology::{Mask, grayscale_close, grayscale_open};
+    let n = gray.width;
+    let img = field_to_gray(gray);
+    let disc = Mask::disk(strokes.radius);
+    let other = if dark {
+        grayscale_close(&img, &disc)
+    } else {
+        grayscale_open(&img, &disc)
+    };
+    let depth: Vec<f64> = img
+        .as_raw()
+        .iter()
+        .zip(other.as_raw())
+        .map(|(&v, &o)| {
+            let d = if dark {
+                o as f64 - v as f64
+            } else {
+                v as f64 - o as f64
+            };
+            d / 255.0
+        })
+        .collect();
+    let low: Vec<bool> = depth.iter().map(|&d| d > strokes.low).collect();
+    let (labels, _) = components(&low, n);
+    let strong: std::collections::HashSet<u32> = (0..n * n)
+        .filter(|&i| labels[i] > 0 && depth[i] > strokes.high)
+        .map(|i| labels[i])
+        .collect();
+    (labels.iter().map(|l| strong.contains(l)).collect(), depth)
+}
+
+/// Dilation by a square of half-side `r`.
+fn dilate_square(on: &[bool], width: usize, r: u8) -> Vec<bool> {
+    from_gray(&imageproc::morphology::dilate(
+        &to_gray(on, width),
+        imageproc::distance_transform::Norm::LInf,
+        r,
+    ))
+}
+
+/// Dark lines by a difference of Gaussians with hysteresis: the pixels where
+/// `G_σ − G_1.6σ < −τ_low`, in connected regions that somewhere reach `−τ_high`. The low
+/// threshold keeps an eye's outline whole; the high one drops the faint marks of texture.
+fn dark_lines(gray: &Field, lines: DarkLines) -> (Vec<bool>, Vec<f64>) {
+    let n = gray.width;
+    let (a, b) = (gray.blur(lines.sigma), gray.blur(1.6 * lines.sigma));
+    let response: Vec<f64> = (0..n * n).map(|i| b.data[i] - a.data[i]).collect();
+    let low: Vec<bool> = response.iter().map(|&r| r > lines.low).collect();
+    let (labels, _) = components(&low, n);
+    let strong: std::collections::HashSet<u32> = (0..n * n)
+        .filter(|&i| labels[i] > 0 && response[i] > lines.high)
+        .map(|i| labels[i])
+        .collect();
+    (
+        labels.iter().map(|l| strong.contains(l)).collect(),
+        response,
+    )
+}
+
+/// The pixels of `on` in 8-connected runs of at least `min` pixels.
+fn long_runs(on: &[bool], n: usize, min: usize) -> Vec<bool> {
+    let (labels, size) = components(on, n);
+    labels.iter().map(|l| *l > 0 && size[l] >= min).collect()
+}
+
+/// Exact Euclidean distance transform of the edge map.
+pub fn distance_to_edges(edges: &[Edge]) -> Field {
+    let on: Vec<bool> = edges.iter().map(|&e| e != Edge::None).collect();
+    distance_field(&on, CANVAS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::imageops::count;
+
+    #[test]
+    fn dark_lines_keep_strong_strokes_whole_and_drop_faint_ones() {
+        let n = 128;
+        let mut gray = Field::new(n, n);
+        gray.data.fill(0.8);
+        for x in 10..118 {
+            // A dark stroke fading out to the right: kept whole by the low threshold.
+            let depth = (0.5 - 0.35 * (x as f64 - 60.0) / 30.0).clamp(0.15, 0.5);
+            for y in 30..34 {
+                gray.data[y * n + x] = 0.8 - depth;
+            }
+            // A faint stroke on its own: dropped.
+            for y in 90..94 {
+                gray.data[y * n + x] = 0.65;
+            }
+        }
+        let (lines, _) = dark_lines(&gray, PHOTO_LINES[0]);
+        let on_row = |y0: usize, x0: usize, x1: usize| {
+            (y0 - 4..y0 + 8)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .filter(|&(x, y)| lines[y * n + x])
+                .count()
+        };
+        assert!(on_row(30, 20, 70) > 0, "strong part");
+        assert!(on_row(30, 85, 110) > 0, "faint end of the strong stroke");
+        assert_eq!(on_row(90, 10, 118), 0, "faint stroke");
+    }
+
+    #[test]
+    fn long_runs_drop_short_pieces() {
+        let n = 32;
+        let on: Vec<bool> = (0..n * n)
+            .map(|i| (i / n == 5 && i % n < 20) || (i / n == 20 && i % n < 5))
+            .collect();
+        let kept = long_runs(&on, n, 10);
+        assert_eq!(count(&kept), 20);
+        assert!(kept[5 * n + 3] && !kept[20 * n + 3]);
+    }
+}

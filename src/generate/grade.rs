@@ -1,0 +1,348 @@
+//! Grading a drawing against its image, independently of how the generator saw it: the
+//! measurements and the verdict of `sld bench generate`.
+//!
+//! Everything is measured in the *subject's frame*: the bounding box of the grading subject
+//! plus a margin of 5 % of its longer side on every side, scaled so that its longer side is
+//! 512 px. The grading subject is the image's alpha channel, or for an image without one a
+//! mask checked by eye and kept beside it (`masks/NAME.png` next to `NAME.png`) — never the
+//! generator's own segmentation, which is what is under test.
+//!
+//! Salient edges are Canny's at σ = 2 px (hysteresis at Sobel magnitudes 20 and 50: a
+//! luminance step of about 5 % and 12 %) inside the subject dilated by 6 px, plus the
+//! subject's outline (where the image's frame does not cut it). The baseline is TSP art
+//! (Kaplan & Bosch): 1,000 stipples weighted by darkness `(1 − gray)²` over the dilated
+//! subject, 30 Lloyd steps, one open tour.
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec2;
+use image::{GrayImage, Luma, RgbaImage};
+use serde::Serialize;
+
+use super::field::Field;
+use super::grid::PointGrid;
+use super::imageops::{canny, dilate, distance_field};
+use super::quality::{overdraw, resample, turning};
+use super::rng::Rng;
+use super::{stipple, subject, tour};
+use crate::curve::polyline_length;
+
+/// Longer side of the subject's frame, px.
+pub const FRAME: usize = 512;
+/// Margin around the subject's bounding box, as a fraction of its longer side.
+pub const MARGIN: f64 = 0.05;
+/// The subject is dilated by this much (frame px) for "outside" and for the salient edges.
+pub const NEAR_SUBJECT_PX: u8 = 6;
+/// TSP-art stipples and Lloyd steps.
+pub const TSP_ART_POINTS: usize = 1000;
+pub const TSP_ART_LLOYD: usize = 30;
+
+/// Errors setting up a grading.
+#[derive(Debug, thiserror::Error)]
+pub enum GradeError {
+    #[error("{path}: cannot read the image: {message}")]
+    Decode { path: PathBuf, message: String },
+    #[error(
+        "{image}: no grading subject: the image has no alpha channel and there is no mask at {mask}"
+    )]
+    NoMask { image: PathBuf, mask: PathBuf },
+    #[error("{mask}: the mask is {got:?} but the image is {want:?}")]
+    MaskSize {
+        mask: PathBuf,
+        got: (u32, u32),
+        want: (u32, u32),
+    },
+    #[error("{0}: the grading subject is empty")]
+    Empty(PathBuf),
+}
+
+/// The measurements of one line against one image (frame px).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Grade {
+    /// Mean distance from the line to the nearest salient edge pixel.
+    pub precision_px: f64,
+    /// Mean distance from the salient edge pixels to the line.
+    pub recall_px: f64,
+    /// Length in diagonals of the frame.
+    pub length_diagonals: f64,
+    /// Fraction of the length running parallel within 2 px of another part of the line.
+    pub overdraw: f64,
+    /// Fraction of the length outside the subject dilated by 6 px.
+    pub outside: f64,
+    /// Σ|Δθ| on a 4-px resampling per diagonal of length (radians).
+    pub turning_per_diagonal: f64,
+}
+
+/// The pass criteria of issue 13.
+pub mod criteria {
+    pub const PRECISION_PX: f64 = 5.0;
+    pub const RECALL_PX: f64 = 8.0;
+    /// Of the TSP art's length.
+    pub const LENGTH_OF_TSP: f64 = 0.5;
+    pub const OVERDRAW: f64 = 0.03;
+    pub const OUTSIDE: f64 = 0.05;
+    pub const TURNING_PER_DIAGONAL: f64 = 35.0;
+}
+
+/// Which criteria a drawing fails (empty: it passes).
+pub fn failures(drawing: &Grade, tsp: &Grade) -> Vec<&'static str> {
+    use criteria::*;
+    let mut out = Vec::new();
+    if drawing.precision_px > PRECISION_PX.min(tsp.precision_px) {
+        out.push("precision");
+    }
+    if drawing.recall_px > RECALL_PX {
+        out.push("recall");
+    }
+    if drawing.length_diagonals > LENGTH_OF_TSP * tsp.length_diagonals {
+        out.push("length");
+    }
+    if drawing.overdraw > OVERDRAW {
+        out.push("overdraw");
+    }
+    if drawing.outside > OUTSIDE {
+        out.push("outside");
+    }
+    if drawing.turning_per_diagonal > TURNING_PER_DIAGONAL {
+        out.push("turning");
+    }
+    out
+}
+
+/// An image prepared for grading.
+pub struct Grader {
+    /// The source image.
+    pub image: RgbaImage,
+    /// Frame size (px).
+    pub width: usize,
+    pub height: usize,
+    /// Source px of the frame's top-left corner and frame px per source px.
+    origin: DVec2,
+    zoom: f64,
+    /// Luminance in the frame (composited on white).
+    gray: Field,
+    /// The grading subject and its 6-px dilation, in the frame.
+    pub subject: Vec<bool>,
+    near_subject: Vec<bool>,
+    /// Salient edge pixels in the frame.
+    pub edges: Vec<bool>,
+    edge_distance: Field,
+}
+
+/// Where the grading mask of an image without alpha lives: `masks/NAME.png` beside it.
+pub fn mask_path(image: &Path) -> PathBuf {
+    let stem = image.file_stem().unwrap_or_default();
+    image
+        .parent()
+        .unwrap_or(Path::new(""))
+        .join("masks")
+        .join(stem)
+        .with_extension("png")
+}
+
+impl Grader {
+    /// Reads an image and its grading subject.
+    pub fn open(path: &Path) -> Result<Self, GradeError> {
+        let read = |p: &Path| {
+            image::open(p).map_err(|e| GradeError::Decode {
+                path: p.to_path_buf(),
+                message: e.to_string(),
+            })
+        };
+        let image = read(path)?.to_rgba8();
+        let mask = match subject::alpha_mask(&image) {
+            Some(mask) => mask,
+            None => {
+                let mask_file = mask_path(path);
+                if !mask_file.exists() {
+                    return Err(GradeError::NoMask {
+                        image: path.to_path_buf(),
+                        mask: mask_file,
+                    });
+                }
+                let mask = read(&mask_file)?.to_luma8();
+                if mask.dimensions() != image.dimensions() {
+                    return Err(GradeError::MaskSize {
+                        mask: mask_file,
+                        got: mask.dimensions(),
+                        want: image.dimensions(),
+                    });
+                }
+                GrayImage::from_fn(mask.width(), mask.height(), |x, y| {
+                    Luma([if mask.get_pixel(x, y).0[0] >= 128 {
+                        255
+                    } else {
+                        0
+                    }])
+                })
+            }
+        };
+        Self::new(image, &mask).ok_or_else(|| GradeError::Empty(path.to_path_buf()))
+    }
+
+    /// Prepares the frame, the subject and the salient edges; `None` for an empty mask.
+    pub fn new(image: RgbaImage, mask: &GrayImage) -> Option<Self> {
+        let (lo, hi) = subject::mask_bounds(mask)?;
+        let size = hi - lo;
+        let margin = MARGIN * size.max_element();
+        let (lo, size) = (lo - DVec2::splat(margin), size + DVec2::splat(2.0 * margin));
+        let zoom = FRAME as f64 / size.max_element();
+        let width = ((size.x * zoom).round() as usize).clamp(1, FRAME);
+        let height = ((size.y * zoom).round() as usize).clamp(1, FRAME);
+        let (iw, ih) = image.dimensions();
+        let mut gray = Field::new(width, height);
+        let mut subject = vec![false; width * height];
+        let mut on_frame = vec![false; width * height];
+        for y in 0..height {
+            for x in 0..width {
+                let src = lo + DVec2::new(x as f64 + 0.5, y as f64 + 0.5) / zoom;
+                let i = y * width + x;
+                gray.data[i] = subject::sample_luminance(&image, src);
+                subject[i] = subject::sample_mask(mask, src) >= 0.5;
+                let edge = 1.5 / zoom.min(1.0);
+                on_frame[i] = src.x < edge
+                    || src.y < edge
+                    || src.x > iw as f64 - edge
+                    || src.y > ih as f64 - edge;
+            }
+        }
+        let near_subject = dilate(&subject, width, NEAR_SUBJECT_PX);
+        let canny = canny(&gray, 2.0, 20.0, 50.0);
+        let edges: Vec<bool> = (0..width * height)
+            .map(|i| {
+                let (x, y) = (i % width, i / width);
+                let outline = subject[i]
+                    && !on_frame[i]
+                    && (x == 0
+                        || y == 0
+                        || x + 1 == width
+                        || y + 1 == height
+                        || !subject[i - 1]
+                        || !subject[i + 1]
+                        || !subject[i - width]
+                        || !subject[i + width]);
+                outline || (canny[i] && near_subject[i])
+            })
+            .collect();
+        let edge_distance = distance_field(&edges, width);
+        Some(Grader {
+            image,
+            width,
+            height,
+            origin: lo,
+            zoom,
+            gray,
+            subject,
+            near_subject,
+            edges,
+            edge_distance,
+        })
+    }
+
+    /// A source-pixel position in the frame.
+    pub fn to_frame(&self, source: DVec2) -> DVec2 {
+        (source - self.origin) * self.zoom
+    }
+
+    /// The image in the frame (composited on white), for contact sheets.
+    pub fn frame_image(&self) -> RgbaImage {
+        let (iw, ih) = self.image.dimensions();
+        RgbaImage::from_fn(self.width as u32, self.height as u32, |x, y| {
+            let src = self.origin + DVec2::new(x as f64 + 0.5, y as f64 + 0.5) / self.zoom;
+            let (sx, sy) = (
+                (src.x.floor().max(0.0) as u32).min(iw - 1),
+                (src.y.floor().max(0.0) as u32).min(ih - 1),
+            );
+            let [r, g, b, a] = self.image.get_pixel(sx, sy).0;
+            let over = |c: u8| ((c as u32 * a as u32 + 255 * (255 - a as u32)) / 255) as u8;
+            image::Rgba([over(r), over(g), over(b), 255])
+        })
+    }
+
+    /// The salient edges in `rgba` on a transparent image of the frame, for contact sheets.
+    pub fn edge_image(&self, rgba: [u8; 4]) -> RgbaImage {
+        RgbaImage::from_fn(self.width as u32, self.height as u32, |x, y| {
+            let on = self.edges[y as usize * self.width + x as usize];
+            image::Rgba(if on { rgba } else { [0; 4] })
+        })
+    }
+
+    /// The frame's diagonal, px.
+    pub fn diagonal(&self) -> f64 {
+        (self.width as f64).hypot(self.height as f64)
+    }
+
+    /// Grades a dense polyline given in frame px.
+    pub fn grade(&self, line: &[DVec2]) -> Grade {
+        let fine = resample(line, 1.0);
+        let length = polyline_length(line);
+        let diagonals = length / self.diagonal();
+        let precision = fine
+            .iter()
+            .map(|&p| self.edge_distance.sample(p))
+            .sum::<f64>()
+            / fine.len() as f64;
+        // Distance from every pixel to the line: the line rasterized at half-pixel steps.
+        let mut on_line = vec![false; self.width * self.height];
+        for p in resample(line, 0.5) {
+            let (x, y) = (p.x.floor(), p.y.floor());
+            if x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height {
+                on_line[y as usize * self.width + x as usize] = true;
+            }
+        }
+        let line_distance = distance_field(&on_line, self.width);
+        let (sum, count) = self
+            .edges
+            .iter()
+            .zip(&line_distance.data)
+            .filter(|(e, _)| **e)
+            .fold((0.0, 0usize), |(s, c), (_, d)| (s + d, c + 1));
+        // Samples off the frame count as outside.
+        let outside = fine
+            .iter()
+            .filter(|p| {
+                let (x, y) = (p.x.floor(), p.y.floor());
+                !(x >= 0.0
+                    && y >= 0.0
+                    && (x as usize) < self.width
+                    && (y as usize) < self.height
+                    && self.near_subject[y as usize * self.width + x as usize])
+            })
+            .count();
+        let grid = PointGrid::new(&fine, 4.0);
+        let (turn, _) = turning(&resample(line, 4.0));
+        Grade {
+            precision_px: precision,
+            recall_px: sum / count.max(1) as f64,
+            length_diagonals: diagonals,
+            overdraw: overdraw(&fine, &grid),
+            outside: outside as f64 / fine.len() as f64,
+            turning_per_diagonal: turn / diagonals.max(1e-9),
+        }
+    }
+
+    /// The TSP-art baseline in frame px: stipples by darkness over the dilated subject, one
+    /// open tour.
+    pub fn tsp_art(&self, seed: u64) -> Vec<DVec2> {
+        let density: Vec<f64> = self
+            .gray
+            .data
+            .iter()
+            .zip(&self.near_subject)
+            .map(|(&g, &near)| if near { (1.0 - g).powi(2) } else { 0.0 })
+            .collect();
+        let mut rng = Rng::new(seed);
+        let points = stipple::stipple(
+            &density,
+            self.width,
+            self.height,
+            TSP_ART_POINTS,
+            TSP_ART_LLOYD,
+            &mut rng,
+        );
+        tour::open_path(&points)
+            .into_iter()
+            .map(|i| points[i])
+            .collect()
+    }
+}

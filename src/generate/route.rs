@@ -1,0 +1,614 @@
+//! Route initialization: choose the edge fragments worth drawing and route ONE open path
+//! through them — each chosen fragment traversed whole in one direction, a loop entered
+//! anywhere and left where it was entered — joined by bridges as short as possible that stay
+//! inside the subject. It is a generalized travelling-salesperson problem over fragment ends:
+//! a greedy start, then 2-opt (reversing a run of fragments flips each one) and Or-opt
+//! (moving one fragment, either way round), and each loop's entry re-chosen for its
+//! neighbours. A bridge that would cross the background follows the cheapest path inside
+//! the subject instead (A* on the canvas, from the `pathfinding` crate).
+//!
+//! A thin part is then drawn down one side and back up the other: both sides belong to the
+//! outline, which is traversed whole.
+
+use glam::DVec2;
+
+use super::edge_graph::Fragment;
+use super::edges::Edge;
+use super::grid::PointGrid;
+use super::imageops::dilate;
+use super::target::{CANVAS, Target};
+
+/// Which fragments the drawing keeps at `detail` ∈ [0, 1): every outline fragment, then the
+/// interior ones by decreasing salience, each unless it runs alongside one already kept, while
+/// the total stays within the length budget ([`length_budget`]). At 1 every fragment is kept.
+pub fn select(fragments: &[Fragment], detail: f64, target: &Target) -> Vec<usize> {
+    let detail = detail.clamp(0.0, 1.0);
+    let min_salience = MIN_SALIENCE * (1.0 - detail);
+    let budget = length_budget(target, detail);
+    let mut chosen: Vec<usize> = (0..fragments.len())
+        .filter(|&i| fragments[i].kind == Edge::Contour)
+        .collect();
+    let mut interior: Vec<usize> = (0..fragments.len())
+        .filter(|&i| fragments[i].kind != Edge::Contour)
+        .collect();
+    interior.sort_by(|&a, &b| {
+        fragments[b]
+            .salience()
+            .total_cmp(&fragments[a].salience())
+            .then(a.cmp(&b))
+    });
+    let mut taken = PointGrid::new(
+        &chosen
+            .iter()
+            .flat_map(|&i| fragments[i].points.iter().copied())
+            .collect::<Vec<_>>(),
+        PARALLEL_PX,
+    );
+    let mut taken_points: Vec<DVec2> = chosen
+        .iter()
+        .flat_map(|&i| fragments[i].points.iter().copied())
+        .collect();
+    let mut used: f64 = chosen.iter().map(|&i| fragments[i].length).sum();
+    for i in interior {
+        let f = &fragments[i];
+        if f.salience() < min_salience || used + f.length > budget {
+            continue;
+        }
+        // A line running alongside one already drawn (the inside of a thick border, the
+        // second side of a stroke) doubles it: an artist draws it once.
+        let near = f
+            .points
+            .iter()
+            .filter(|&&q| {
+                taken
+                    .nearest(&taken_points, q)
+                    .is_some_and(|(_, d2)| d2 < PARALLEL_PX * PARALLEL_PX)
+            })
+            .count();
+        if near as f64 > DOUBLED * f.points.len() as f64 {
+            continue;
+        }
+        used += f.length;
+        chosen.push(i);
+        taken_points.extend(f.points.iter().copied());
+        taken = PointGrid::new(&taken_points, PARALLEL_PX);
+    }
+    chosen.sort_unstable();
+    chosen
+}
+
+/// Interior fragments less salient than this (px of length × contrast × kind weight) are
+/// dropped at detail 0; the bar falls linearly to nothing at detail 1.
+const MIN_SALIENCE: f64 = 40.0;
+
+/// The length (canvas px) the chosen fragments may add up to, a sparse line's: about half as
+/// long as a stippled tour through the subject. A tour through N evenly spaced points (Lloyd-
+/// relaxed, so nearly hexagonal: each about 1.07·√(A/N) from the next) over an area A is
+/// about 1.07·√(N·A) long, and with a density ∝ ρ the area that counts is (∫√ρ)² / ∫ρ (as in
+/// Beardwood–Halton–Hammersley). With ρ = (1 − gray)² over the subject, as TSP art spreads its
+/// stipples, and N = 1000, half of it is 16.9·Σd / √Σd² with d = 1 − gray. The budget is that at detail 0.4 (a share goes to
+/// bridges), scaling with detail, and unlimited at 1.
+pub fn length_budget(target: &Target, detail: f64) -> f64 {
+    if detail >= 1.0 {
+        return f64::INFINITY;
+    }
+    let (sum, sum2) = target
+        .mask
+        .iter()
+        .zip(&target.gray.data)
+        .filter(|(m, _)| **m)
+        .fold((0.0, 0.0), |(s, s2), (_, g)| {
+            (s + (1.0 - g), s2 + (1.0 - g) * (1.0 - g))
+        });
+    BRIDGE_SHARE * 16.9 * sum / sum2.sqrt().max(1e-9) * detail / 0.4
+}
+
+/// The part of the length budget left to fragments; bridges take the rest.
+const BRIDGE_SHARE: f64 = 0.8;
+
+/// An interior fragment with more than [`DOUBLED`] of its points within this distance (px) of
+/// fragments already chosen runs alongside them.
+const PARALLEL_PX: f64 = 6.0;
+const DOUBLED: f64 = 0.6;
+
+/// Cost of a bridge per px outside the subject, on top of its length.
+const OUTSIDE_PENALTY: f64 = 4.0;
+/// Cost (px) of a full reversal of direction at a bridge's ends; half of it for a right angle.
+const TURN_PX: f64 = 12.0;
+/// Ports of a loop (where it may be entered) every this many points.
+const PORT_STEP: usize = 3;
+/// Tangents are taken over this many points.
+const TANGENT_SPAN: usize = 4;
+
+/// Where the route must start and end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RouteEnds {
+    Free,
+    /// Canvas px.
+    Fixed {
+        start: DVec2,
+        end: DVec2,
+    },
+}
+
+/// One fragment on the route: which, which way, and where a loop is entered.
+#[derive(Debug, Clone, Copy)]
+struct Visit {
+    fragment: usize,
+    forward: bool,
+    port: usize,
+}
+
+/// A point where the route enters or leaves a visit, with the direction it moves there.
+#[derive(Debug, Clone, Copy)]
+struct Port {
+    at: DVec2,
+    heading: DVec2,
+}
+
+struct Planner<'a> {
+    fragments: Vec<&'a Fragment>,
+    /// Canvas pixels inside the subject (its own pixels, slightly grown).
+    inside: Vec<bool>,
+}
+
+impl Planner<'_> {
+    fn points(&self, v: &Visit) -> &[DVec2] {
+        &self.fragments[v.fragment].points
+    }
+
+    fn closed(&self, v: &Visit) -> bool {
+        self.fragments[v.fragment].closed
+    }
+
+    /// Unit direction from point `a` to `b` of a fragment (zero when they coincide).
+    fn direction(pts: &[DVec2], a: usize, b: usize) -> DVec2 {
+        (pts[b] - pts[a]).normalize_or_zero()
+    }
+
+    fn entry(&self, v: &Visit) -> Port {
+        let pts = self.points(v);
+        let n = pts.len();
+        let k = TANGENT_SPAN.min(n - 1);
+        if self.closed(v) {
+            let m = n - 1; // the last point repeats the first
+            let (p, ahead, behind) = (v.port, (v.port + k) % m, (v.port + m - k) % m);
+            let next = if v.forward { ahead } else { behind };
+            Port {
+                at: pts[p],
+                heading: Self::direction(pts, p, next),
+            }
+        } else if v.forward {
+            Port {
+                at: pts[0],
+                heading: Self::direction(pts, 0, k),
+            }
+        } else {
+            Port {
+                at: pts[n - 1],
+                heading: Self::direction(pts, n - 1, n - 1 - k),
+            }
+        }
+    }
+
+    fn exit(&self, v: &Visit) -> Port {
+        let pts = self.points(v);
+        let n = pts.len();
+        let k = TANGENT_SPAN.min(n - 1);
+        if self.closed(v) {
+            // A loop leaves where it was entered, heading as it arrived there.
+            let m = n - 1;
+            let (p, ahead, behind) = (v.port, (v.port + k) % m, (v.port + m - k) % m);
+            let prev = if v.forward { behind } else { ahead };
+            Port {
+                at: pts[p],
+                heading: Self::direction(pts, prev, p),
+            }
+        } else if v.forward {
+            Port {
+                at: pts[n - 1],
+                heading: Self::direction(pts, n - 1 - k, n - 1),
+            }
+        } else {
+            Port {
+                at: pts[0],
+                heading: Self::direction(pts, k, 0),
+            }
+        }
+    }
+
+    fn reversed(&self, v: &Visit) -> Visit {
+        Visit {
+            forward: !v.forward,
+            ..*v
+        }
+    }
+
+    /// Fraction of the segment `a → b` outside the subject, sampled every 2 px.
+    fn outside(&self, a: DVec2, b: DVec2) -> f64 {
+        let steps = (a.distance(b) / 2.0).ceil().max(1.0) as usize;
+        let out = (0..=steps)
+            .filter(|&s| {
+                let p = a.lerp(b, s as f64 / steps as f64);
+                let (x, y) = (p.x.floor() as isize, p.y.floor() as isize);
+                x < 0
+                    || y < 0
+                    || x >= CANVAS as isize
+                    || y >= CANVAS as isize
+                    || !self.inside[y as usize * CANVAS + x as usize]
+            })
+            .count();
+        out as f64 / (steps + 1) as f64
+    }
+
+    /// The cost of bridging from `from` to `to`: its length, more for the part outside the
+    /// subject, plus the turns it makes at both ends. Symmetric under reversal.
+    fn bridge(&self, from: Port, to: Port) -> f64 {
+        let d = to.at - from.at;
+        let length = d.length();
+        let turn = |u: DVec2, v: DVec2| TURN_PX * 0.5 * (1.0 - u.dot(v));
+        if length < 3.0 {
+            return length + turn(from.heading, to.heading);
+        }
+        let dir = d / length;
+        length * (1.0 + OUTSIDE_PENALTY * self.outside(from.at, to.at))
+            + turn(from.heading, dir)
+            + turn(dir, to.heading)
+    }
+
+    /// The visit of a loop entered at the best port (and way round) between `before` and
+    /// `after`; open fragments keep their direction.
+    fn best_port(&self, v: Visit, before: Option<Port>, after: Option<Port>) -> Visit {
+        if !self.closed(&v) {
+            return v;
+        }
+        let m = self.points(&v).len() - 1;
+        let mut best = (f64::INFINITY, v);
+        for port in (0..m).step_by(PORT_STEP) {
+            for forward in [true, false] {
+                let c = Visit { port, forward, ..v };
+                let cost = before.map_or(0.0, |b| self.bridge(b, self.entry(&c)))
+                    + after.map_or(0.0, |a| self.bridge(self.exit(&c), a));
+                if cost < best.0 {
+                    best = (cost, c);
+                }
+            }
+        }
+        best.1
+    }
+
+    fn total(&self, route: &[Visit]) -> f64 {
+        route
+            .windows(2)
+            .map(|w| self.bridge(self.exit(&w[0]), self.entry(&w[1])))
+            .sum()
+    }
+}
+
+/// Plans the route through `chosen` fragments and returns it as a polyline (canvas px),
+/// bridges included.
+pub fn plan(
+    target: &Target,
+    fragments: &[Fragment],
+    chosen: &[usize],
+    ends: RouteEnds,
+) -> Vec<DVec2> {
+    let mut frags: Vec<&Fragment> = chosen.iter().map(|&i| &fragments[i]).collect();
+    // Fixed ends are one-point fragments pinned first and last.
+    let pins: Vec<Fragment> = match ends {
+        RouteEnds::Free => Vec::new(),
+        RouteEnds::Fixed { start, end } => [start, end]
+            .into_iter()
+            .map(|p| Fragment {
+                points: vec![p, p],
+                pixels: Vec::new(),
+                kind: Edge::Contour,
+                strength: 1.0,
+                length: 0.0,
+                closed: false,
+            })
+            .collect(),
+    };
+    let pinned = !pins.is_empty();
+    let first_free = usize::from(pinned);
+    frags.splice(0..0, pins.iter());
+    let planner = Planner {
+        fragments: frags,
+        inside: dilate(&target.opaque, CANVAS, 4),
+    };
+    if planner.fragments.len() <= first_free {
+        return Vec::new();
+    }
+    let mut route = greedy(&planner, pinned);
+    improve(&planner, &mut route, pinned);
+    polyline(&planner, &route)
+}
+
+/// Nearest-neighbour construction: from the start pin, or from the fragment end farthest from
+/// the centroid, always on to the cheapest entry of an unvisited fragment.
+fn greedy(p: &Planner, pinned: bool) -> Vec<Visit> {
+    let n = p.fragments.len();
+    let mut todo: Vec<usize> = (0..n).collect();
+    let mut route = Vec::with_capacity(n);
+    let visit = |fragment: usize| Visit {
+        fragment,
+        forward: true,
+        port: 0,
+    };
+    let end_pin = if pinned { Some(1) } else { None };
+    if let Some(e) = end_pin {
+        todo.retain(|&i| i != e);
+    }
+    let first = if pinned {
+        visit(0)
+    } else {
+        let centroid = p
+            .fragments
+            .iter()
+            .flat_map(|f| f.points.iter())
+            .fold(DVec2::ZERO, |a, &b| a + b)
+            / p.fragments
+                .iter()
+                .map(|f| f.points.len())
+                .sum::<usize>()
+                .max(1) as f64;
+        let mut best = (f64::NEG_INFINITY, visit(0));
+        for &i in &todo {
+            for forward in [true, false] {
+                let v = Visit {
+                    fragment: i,
+                    forward,
+                    port: 0,
+                };
+                let d = p.entry(&v).at.distance(centroid);
+                if d > best.0 {
+                    best = (d, v);
+                }
+            }
+        }
+        best.1
+    };
+    todo.retain(|&i| i != first.fragment);
+    route.push(first);
+    while !todo.is_empty() {
+        let from = p.exit(route.last().expect("the route has a start"));
+        let mut best = (f64::INFINITY, 0, visit(todo[0]));
+        for (k, &i) in todo.iter().enumerate() {
+            for forward in [true, false] {
+                let v = p.best_port(
+                    Visit {
+                        fragment: i,
+                        forward,
+                        port: 0,
+                    },
+                    Some(from),
+                    None,
+                );
+                let c = p.bridge(from, p.entry(&v));
+                if c < best.0 {
+                    best = (c, k, v);
+                }
+            }
+        }
+        todo.swap_remove(best.1);
+        route.push(best.2);
+    }
+    if let Some(e) = end_pin {
+        route.push(visit(e));
+    }
+    route
+}
+
+/// 2-opt and Or-opt until neither improves, re-choosing loop entries between rounds.
+fn improve(p: &Planner, route: &mut Vec<Visit>, pinned: bool) {
+    let n = route.len();
+    let (lo, hi) = if pinned { (1, n - 1) } else { (0, n) };
+    let exit_of = |r: &[Visit], i: usize| (i > 0).then(|| p.exit(&r[i - 1]));
+    let entry_of = |r: &[Visit], i: usize| (i + 1 < r.len()).then(|| p.entry(&r[i + 1]));
+    let link = |a: Option<Port>, b: Option<Port>| match (a, b) {
+        (Some(a), Some(b)) => p.bridge(a, b),
+        _ => 0.0,
+    };
+    for _round in 0..20 {
+        let before = p.total(route);
+        // 2-opt: reverse route[i..=j].
+        let mut improved = true;
+        while improved {
+            improved = false;
+            for i in lo..hi {
+                for j in i..hi {
+                    let (a, b) = (exit_of(route, i), entry_of(route, j));
+                    let old = link(a, Some(p.entry(&route[i]))) + link(Some(p.exit(&route[j])), b);
+                    let (ri, rj) = (p.reversed(&route[i]), p.reversed(&route[j]));
+                    let new = link(a, Some(p.entry(&rj))) + link(Some(p.exit(&ri)), b);
+                    if new < old - 1e-9 {
+                        route[i..=j].reverse();
+                        for v in &mut route[i..=j] {
+                            v.forward = !v.forward;
+                        }
+                        improved = true;
+                    }
+                }
+            }
+        }
+        // Or-opt: move one visit elsewhere, either way round.
+        let mut k = lo;
+        while k < hi {
+            let v = route[k];
+            let (a, b) = (exit_of(route, k), entry_of(route, k));
+            let removed = link(a, Some(p.entry(&v))) + link(Some(p.exit(&v)), b) - link(a, b);
+            let rest: Vec<Visit> = route[..k].iter().chain(&route[k + 1..]).copied().collect();
+            let (rlo, rhi) = if pinned {
+                (1, rest.len())
+            } else {
+                (0, rest.len() + 1)
+            };
+            let mut best = (removed - 1e-9, None);
+            for pos in rlo..rhi {
+                let before = (pos > 0).then(|| p.exit(&rest[pos - 1]));
+                let after = (pos < rest.len()).then(|| p.entry(&rest[pos]));
+                for w in [v, p.reversed(&v)] {
+                    let w = p.best_port(w, before, after);
+                    let added = link(before, Some(p.entry(&w))) + link(Some(p.exit(&w)), after)
+                        - link(before, after);
+                    if added < best.0 {
+                        best = (added, Some((pos, w)));
+                    }
+                }
+            }
+            if let Some((pos, w)) = best.1 {
+                let mut next = rest;
+                next.insert(pos, w);
+                *route = next;
+            }
+            k += 1;
+        }
+        for i in lo..hi {
+            let (a, b) = (exit_of(route, i), entry_of(route, i));
+            route[i] = p.best_port(route[i], a, b);
+        }
+        if p.total(route) > before - 1e-6 {
+            break;
+        }
+    }
+}
+
+/// The route's points: each fragment's, bridges between them (inside the subject).
+fn polyline(p: &Planner, route: &[Visit]) -> Vec<DVec2> {
+    let mut out: Vec<DVec2> = Vec::new();
+    for (k, v) in route.iter().enumerate() {
+        if k > 0 {
+            let from = p.exit(&route[k - 1]).at;
+            let to = p.entry(v).at;
+            if p.outside(from, to) > 0.0 {
+                out.extend(inside_path(p, from, to));
+            }
+        }
+        let pts = p.points(v);
+        if p.closed(v) {
+            let m = pts.len() - 1;
+            out.extend((0..=m).map(|s| {
+                let i = if v.forward {
+                    (v.port + s) % m
+                } else {
+                    (v.port + m - s % m) % m
+                };
+                pts[i]
+            }));
+        } else if v.forward {
+            out.extend(pts.iter().copied());
+        } else {
+            out.extend(pts.iter().rev().copied());
+        }
+    }
+    out.dedup_by(|a, b| a.distance(*b) < 1e-9);
+    out
+}
+
+/// The cheapest 8-connected pixel path from `a` to `b` where a step outside the subject costs
+/// `1 + OUTSIDE_PENALTY` times its length, searched within a box around the two points.
+fn inside_path(p: &Planner, a: DVec2, b: DVec2) -> Vec<DVec2> {
+    let cell = |q: DVec2| {
+        (
+            (q.x.floor() as i32).clamp(0, CANVAS as i32 - 1),
+            (q.y.floor() as i32).clamp(0, CANVAS as i32 - 1),
+        )
+    };
+    let (start, goal) = (cell(a), cell(b));
+    let margin = 24 + (a.distance(b) * 0.5) as i32;
+    let (x0, x1) = (start.0.min(goal.0) - margin, start.0.max(goal.0) + margin);
+    let (y0, y1) = (start.1.min(goal.1) - margin, start.1.max(goal.1) + margin);
+    let inside = |(x, y): (i32, i32)| p.inside[y as usize * CANVAS + x as usize];
+    // Costs in tenths of a pixel keep the search on integers.
+    let step = |from: (i32, i32), to: (i32, i32)| {
+        let base = if from.0 != to.0 && from.1 != to.1 {
+            14
+        } else {
+            10
+        };
+        if inside(to) {
+            base
+        } else {
+            base * (1 + OUTSIDE_PENALTY as u32)
+        }
+    };
+    let found = pathfinding::prelude::astar(
+        &start,
+        |&(x, y)| {
+            let mut next = Vec::with_capacity(8);
+            for (dx, dy) in [
+                (1, 0),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (1, -1),
+                (-1, 1),
+                (-1, -1),
+            ] {
+                let q = (x + dx, y + dy);
+                if q.0 >= x0.max(0)
+                    && q.1 >= y0.max(0)
+                    && q.0 <= x1.min(CANVAS as i32 - 1)
+                    && q.1 <= y1.min(CANVAS as i32 - 1)
+                {
+                    next.push((q, step((x, y), q)));
+                }
+            }
+            next
+        },
+        |&(x, y)| {
+            let (dx, dy) = ((x - goal.0).abs(), (y - goal.1).abs());
+            (10 * dx.max(dy) + 4 * dx.min(dy)) as u32
+        },
+        |&q| q == goal,
+    );
+    match found {
+        Some((cells, _)) => {
+            let mut pts: Vec<DVec2> = cells
+                .iter()
+                .map(|&(x, y)| DVec2::new(x as f64 + 0.5, y as f64 + 0.5))
+                .collect();
+            pts = simplify(&pts, 1.0);
+            if let Some(f) = pts.first_mut() {
+                *f = a;
+            }
+            if let Some(l) = pts.last_mut() {
+                *l = b;
+            }
+            pts
+        }
+        None => vec![a, b],
+    }
+}
+
+/// Ramer–Douglas–Peucker simplification within `tolerance` px.
+fn simplify(points: &[DVec2], tolerance: f64) -> Vec<DVec2> {
+    if points.len() < 3 {
+        return points.to_vec();
+    }
+    let mut keep = vec![false; points.len()];
+    keep[0] = true;
+    keep[points.len() - 1] = true;
+    let mut stack = vec![(0, points.len() - 1)];
+    while let Some((a, b)) = stack.pop() {
+        let mut best = (0.0, a);
+        for i in a + 1..b {
+            let d = crate::geom::distance_to_segment(points[i], points[a], points[b]);
+            if d > best.0 {
+                best = (d, i);
+            }
+        }
+        if best.0 > tolerance {
+            keep[best.1] = true;
+            stack.push((a, best.1));
+            stack.push((best.1, b));
+        }
+    }
+    points
+        .iter()
+        .zip(keep)
+        .filter(|(_, k)| *k)
+        .map(|(p, _)| *p)
+        .collect()
+}

@@ -1,0 +1,495 @@
+//! Finding the subject of an image: its mask at source resolution, and how it was found.
+//!
+//! In order of preference: the alpha channel; a threshold (Otsu's) on each pixel's colour
+//! distance to the border's colour, when the border is one flat colour (clip art, scans,
+//! silhouettes); or, for photos whose border is not one colour, an iterated two-colour-model
+//! segmentation in the manner of GrabCut (border pixels seed the background model, everything
+//! else the subject's, and each pass relabels pixels by the smoothed log-likelihood ratio),
+//! seeded once by the whole border band and once by its out-of-focus part only, the labelling
+//! with the stronger outline kept.
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec2;
+use image::{GrayImage, Luma, RgbaImage};
+
+use super::field::Field;
+use super::imageops::{components, from_gray};
+
+/// How the subject was separated from its background.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SubjectMethod {
+    Alpha,
+    BorderThreshold,
+    ColourModel,
+    /// The user's `--mask`.
+    UserMask,
+}
+
+impl SubjectMethod {
+    pub fn name(self) -> &'static str {
+        match self {
+            SubjectMethod::Alpha => "alpha",
+            SubjectMethod::BorderThreshold => "border-threshold",
+            SubjectMethod::ColourModel => "colour-model",
+            SubjectMethod::UserMask => "mask",
+        }
+    }
+}
+
+/// Luminance of an RGBA pixel composited on white, in `[0, 1]`.
+pub fn luminance([r, g, b, a]: [u8; 4]) -> f64 {
+    let alpha = a as f64 / 255.0;
+    let l = (0.2126 * r as f64 + 0.7152 * g as f64 + 0.0722 * b as f64) / 255.0;
+    l * alpha + (1.0 - alpha)
+}
+
+/// How [`bilinear`] treats positions outside the image.
+#[derive(Clone, Copy, PartialEq)]
+enum Outside {
+    Zero,
+    /// The nearest border pixel's value.
+    Clamp,
+}
+
+/// Bilinear sampling of `f` at source position `p` (pixel centres at +0.5).
+fn bilinear(p: DVec2, w: u32, h: u32, outside: Outside, f: impl Fn(u32, u32) -> f64) -> f64 {
+    let off = p.x < 0.0 || p.y < 0.0 || p.x > w as f64 || p.y > h as f64;
+    if off && outside == Outside::Zero {
+        return 0.0;
+    }
+    let x = (p.x - 0.5).clamp(0.0, (w - 1) as f64);
+    let y = (p.y - 0.5).clamp(0.0, (h - 1) as f64);
+    let (x0, y0) = (x.floor() as u32, y.floor() as u32);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+    f(x0, y0) * (1.0 - fx) * (1.0 - fy)
+        + f(x1, y0) * fx * (1.0 - fy)
+        + f(x0, y1) * (1.0 - fx) * fy
+        + f(x1, y1) * fx * fy
+}
+
+/// How the user wants the subject found (`--subject`, `--mask`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum SubjectChoice {
+    /// Alpha channel, else a flat border's threshold, else the colour model.
+    #[default]
+    Auto,
+    Alpha,
+    Border,
+    Photo,
+    /// A user-made mask: white (≥ 128) is the subject, the image's size.
+    Mask(PathBuf),
+}
+
+/// The subject mask at source resolution (255 = subject) as `choice` asks, and whether the
+/// image is a photo (no alpha and no flat border: its edges are drawn as a sketch would), or
+/// why there is none.
+pub fn subject_mask(
+    image: &RgbaImage,
+    choice: &SubjectChoice,
+) -> Result<(GrayImage, SubjectMethod, bool), String> {
+    let (w, h) = image.dimensions();
+    let alpha = alpha_mask(image);
+    let border = border_pixels(image);
+    let bg = median_colour(&border);
+    let spread = border.iter().map(|c| colour_distance(*c, bg)).sum::<f64>() / border.len() as f64;
+    let photo = alpha.is_none() && spread >= FLAT_BORDER;
+    let border_threshold = || {
+        let distance = GrayImage::from_fn(w, h, |x, y| {
+            let d = colour_distance(rgb(image.get_pixel(x, y).0), bg);
+            Luma([(d * 255.0 / 442.0).round().min(255.0) as u8])
+        });
+        if distance.pixels().map(|p| p.0[0]).max().unwrap_or(0) < 8 {
+            return Err(
+                "the image is one flat colour (or nearly), with nothing to draw".to_string(),
+            );
+        }
+        let t = imageproc::contrast::otsu_level(&distance).max(2);
+        Ok(GrayImage::from_fn(w, h, |x, y| {
+            Luma([if distance.get_pixel(x, y).0[0] > t {
+                255
+            } else {
+                0
+            }])
+        }))
+    };
+    let colour_model = || {
+        colour_model_mask(image).ok_or_else(|| {
+            "nothing stands out from its surroundings (only smooth shading or texture)".to_string()
+        })
+    };
+    match choice {
+        SubjectChoice::Auto => {
+            if let Some(mask) = alpha {
+                Ok((mask, SubjectMethod::Alpha, false))
+            } else if !photo {
+                Ok((border_threshold()?, SubjectMethod::BorderThreshold, false))
+            } else {
+                Ok((colour_model()?, SubjectMethod::ColourModel, true))
+            }
+        }
+        SubjectChoice::Alpha => alpha
+            .map(|m| (m, SubjectMethod::Alpha, false))
+            .ok_or_else(|| "--subject alpha: the image has no alpha channel".to_string()),
+        SubjectChoice::Border => Ok((border_threshold()?, SubjectMethod::BorderThreshold, false)),
+        SubjectChoice::Photo => Ok((colour_model()?, SubjectMethod::ColourModel, true)),
+        SubjectChoice::Mask(path) => Ok((user_mask(path, w, h)?, SubjectMethod::UserMask, photo)),
+    }
+}
+
+/// Below this mean colour distance of the border band to its median colour, the border is
+/// one flat colour (clip art, scans, silhouettes).
+const FLAT_BORDER: f64 = 12.0;
+
+/// Reads a user-made mask (`--mask`): white is the subject; it must have the image's size.
+fn user_mask(path: &Path, w: u32, h: u32) -> Result<GrayImage, String> {
+    let mask = image::open(path)
+        .map_err(|e| format!("--mask {}: cannot read the mask: {e}", path.display()))?
+        .to_luma8();
+    if mask.dimensions() != (w, h) {
+        return Err(format!(
+            "--mask {}: the mask is {}×{} px but the image is {w}×{h} px",
+            path.display(),
+            mask.width(),
+            mask.height()
+        ));
+    }
+    Ok(GrayImage::from_fn(w, h, |x, y| {
+        Luma([if mask.get_pixel(x, y).0[0] >= 128 {
+            255
+        } else {
+            0
+        }])
+    }))
+}
+
+/// Parts of the subject smaller than this fraction of its area are specks, not parts.
+pub const MIN_PART: f64 = 0.02;
+
+/// The subject's parts: holes filled, then every 8-connected component of at least
+/// [`MIN_PART`] of the area (a two-part emblem keeps both parts; specks go).
+pub fn parts(mask: &GrayImage) -> GrayImage {
+    let filled = fill_holes(mask);
+    let on = from_gray(&filled);
+    let (labels, sizes) = components(&on, filled.width() as usize);
+    let total: usize = sizes.values().sum();
+    GrayImage::from_fn(filled.width(), filled.height(), |x, y| {
+        let l = labels[(y * filled.width() + x) as usize];
+        let keep = l > 0 && sizes[&l] as f64 >= MIN_PART * total as f64;
+        Luma([if keep { 255 } else { 0 }])
+    })
+}
+
+/// The alpha channel as a mask (alpha ≥ 128), when it has one: between 1 % and 99 % of the
+/// pixels transparent.
+pub fn alpha_mask(image: &RgbaImage) -> Option<GrayImage> {
+    let total = image.pixels().len();
+    let transparent = image.pixels().filter(|p| p.0[3] < 128).count();
+    (transparent > total / 100 && transparent < total * 99 / 100).then(|| {
+        GrayImage::from_fn(image.width(), image.height(), |x, y| {
+            Luma([if image.get_pixel(x, y).0[3] >= 128 {
+                255
+            } else {
+                0
+            }])
+        })
+    })
+}
+
+/// Bilinear luminance (composited on white) at source position `p`, the border repeated.
+pub fn sample_luminance(image: &RgbaImage, p: DVec2) -> f64 {
+    bilinear(p, image.width(), image.height(), Outside::Clamp, |x, y| {
+        luminance(image.get_pixel(x, y).0)
+    })
+}
+
+/// Bilinear mask value (0–1) at source position `p`, 0 outside the image.
+pub fn sample_mask(mask: &GrayImage, p: DVec2) -> f64 {
+    bilinear(p, mask.width(), mask.height(), Outside::Zero, |x, y| {
+        f64::from(mask.get_pixel(x, y).0[0] > 0)
+    })
+}
+
+fn rgb(p: [u8; 4]) -> [f64; 3] {
+    [p[0] as f64, p[1] as f64, p[2] as f64]
+}
+
+fn colour_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Pixels of a band 2 % wide (at least one pixel) around the image.
+fn border_pixels(image: &RgbaImage) -> Vec<[f64; 3]> {
+    let (w, h) = image.dimensions();
+    let band = (w.min(h) / 50).max(1);
+    image
+        .enumerate_pixels()
+        .filter(|(x, y, _)| *x < band || *y < band || *x >= w - band || *y >= h - band)
+        .map(|(_, _, p)| rgb(p.0))
+        .collect()
+}
+
+fn median_colour(pixels: &[[f64; 3]]) -> [f64; 3] {
+    let mut out = [0.0; 3];
+    for (c, o) in out.iter_mut().enumerate() {
+        let mut v: Vec<f64> = pixels.iter().map(|p| p[c]).collect();
+        v.sort_by(f64::total_cmp);
+        *o = v[v.len() / 2];
+    }
+    out
+}
+
+/// Two colour histograms (8 levels per channel), the background seeded by border pixels and
+/// kept as background, the subject by the rest; eight passes of relabelling by the
+/// log-likelihood ratio smoothed over 2 % of the image (the smoothing stands in for GrabCut's
+/// pairwise term), at a working size of at most 200 pixels. Two seedings are tried — the whole
+/// border band 6 % wide, and only its out-of-focus part (see [`blurry_seeds`]) — and the
+/// labelling whose outline is the stronger colour step wins.
+fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
+    let (w, h) = image.dimensions();
+    let shrink = (w.max(h) as f64 / 200.0).max(1.0);
+    let (sw, sh) = (
+        ((w as f64 / shrink) as u32).max(8),
+        ((h as f64 / shrink) as u32).max(8),
+    );
+    let small = image::imageops::resize(image, sw, sh, image::imageops::FilterType::Triangle);
+    let bins: Vec<usize> = small
+        .pixels()
+        .map(|p| {
+            ((p.0[0] as usize >> 5) << 6) | ((p.0[1] as usize >> 5) << 3) | (p.0[2] as usize >> 5)
+        })
+        .collect();
+    let band = ((sw.min(sh) as f64) * 0.06).ceil() as u32;
+    let band: Vec<bool> = (0..bins.len())
+        .map(|i| {
+            let (x, y) = (i as u32 % sw, i as u32 / sw);
+            x < band || y < band || x >= sw - band || y >= sh - band
+        })
+        .collect();
+    let sigma = 0.02 * sw.max(sh) as f64;
+    let label = |seeds: &[bool]| {
+        let mut subject: Vec<bool> = seeds.iter().map(|s| !s).collect();
+        for _ in 0..8 {
+            let smooth = likelihood_ratio(&bins, &subject, sw, sh).blur(sigma);
+            let next: Vec<bool> = (0..bins.len())
+                .map(|i| !seeds[i] && smooth.data[i] > 0.0)
+                .collect();
+            if next == subject {
+                break;
+            }
+            subject = next;
+        }
+        let contrast = outline_contrast(&small, &subject);
+        (subject, contrast)
+    };
+    let (subject, contrast) = std::iter::once(band.clone())
+        .chain(blurry_seeds(&small, &band))
+        .map(|seeds| label(&seeds))
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    if contrast < MIN_OUTLINE_CONTRAST {
+        return None;
+    }
+    // The seeds only start the background model: a subject that runs off the photo's edge
+    // keeps its pixels there (the contour along the frame is dropped from the edges later).
+    let smooth = likelihood_ratio(&bins, &subject, sw, sh).blur(sigma);
+    let small_mask = GrayImage::from_fn(sw, sh, |x, y| {
+        let i = (y * sw + x) as usize;
+        Luma([if subject[i] || smooth.data[i] > 0.0 {
+            255
+        } else {
+            0
+        }])
+    });
+    let mask = image::imageops::resize(&small_mask, w, h, image::imageops::FilterType::Triangle)
+        .pixels()
+        .map(|p| p.0[0])
+        .collect::<Vec<u8>>()
+        .chunks(w as usize)
+        .enumerate()
+        .fold(GrayImage::new(w, h), |mut m, (y, row)| {
+            for (x, &v) in row.iter().enumerate() {
+                m.put_pixel(x as u32, y as u32, Luma([if v >= 128 { 255 } else { 0 }]));
+            }
+            m
+        });
+    Some(mask)
+}
+
+/// The out-of-focus part of the border band, when there is one. A photo's subject often runs
+/// off the frame (a face filling the picture), and then the whole band teaches the background
+/// model the subject's own colours; but the subject is usually the part in focus. Band pixels
+/// whose local high-frequency energy is under half the in-focus level (the image's 90th
+/// percentile) are blurry; they are a seeding when they make 10–90 % of the band.
+fn blurry_seeds(small: &RgbaImage, band: &[bool]) -> Option<Vec<bool>> {
+    let (w, h) = (small.width() as usize, small.height() as usize);
+    let mut gray = Field::new(w, h);
+    for (i, p) in small.pixels().enumerate() {
+        gray.data[i] = luminance(p.0);
+    }
+    let fine = gray.blur(1.0);
+    let mut detail = Field::new(w, h);
+    for i in 0..w * h {
+        detail.data[i] = (gray.data[i] - fine.data[i]).abs();
+    }
+    // Normalised blur: the zero padding outside would make the band look blurry.
+    let sigma = 0.03 * w.max(h) as f64;
+    let energy = detail.blur(sigma);
+    let coverage = Field {
+        width: w,
+        height: h,
+        data: vec![1.0; w * h],
+    }
+    .blur(sigma);
+    let sharpness: Vec<f64> = (0..w * h)
+        .map(|i| energy.data[i] / coverage.data[i].max(1e-9))
+        .collect();
+    let mut sorted = sharpness.clone();
+    sorted.sort_by(f64::total_cmp);
+    let in_focus = sorted[sorted.len() * 9 / 10];
+    let blurry: Vec<bool> = (0..w * h)
+        .map(|i| band[i] && sharpness[i] < 0.5 * in_focus)
+        .collect();
+    let total = band.iter().filter(|&&b| b).count();
+    let some = blurry.iter().filter(|&&b| b).count();
+    (some * 10 >= total && some * 10 < total * 9).then_some(blurry)
+}
+
+/// Below this mean colour step across the subject's outline (0–442 RGB distance, between
+/// pixels 4 px inside and 4 px outside at the working size, which spans the smoothing's
+/// overshoot), the "subject" is only a region of smooth shading, such as a gradient.
+const MIN_OUTLINE_CONTRAST: f64 = 20.0;
+
+/// Mean colour difference across the labelling's outline, away from the image frame.
+fn outline_contrast(small: &RgbaImage, subject: &[bool]) -> f64 {
+    const REACH: i64 = 4;
+    let (w, h) = (small.width() as i64, small.height() as i64);
+    let at = |x: i64, y: i64| subject[(y * w + x) as usize];
+    let (mut sum, mut count) = (0.0, 0usize);
+    for y in REACH..h - REACH {
+        for x in REACH..w - REACH {
+            if !at(x, y) {
+                continue;
+            }
+            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                if !at(x + dx, y + dy) {
+                    let px =
+                        |k: i64| rgb(small.get_pixel((x + k * dx) as u32, (y + k * dy) as u32).0);
+                    sum += colour_distance(px(1 - REACH), px(REACH));
+                    count += 1;
+                }
+            }
+        }
+    }
+    if count == 0 { 0.0 } else { sum / count as f64 }
+}
+
+/// Per-pixel log-likelihood ratio of subject vs background under colour histograms of the
+/// current labelling (with one pseudo-count per bin).
+fn likelihood_ratio(bins: &[usize], subject: &[bool], w: u32, h: u32) -> Field {
+    let mut hist = [[1.0f64; 512]; 2];
+    for (i, &b) in bins.iter().enumerate() {
+        hist[usize::from(subject[i])][b] += 1.0;
+    }
+    let totals = [hist[0].iter().sum::<f64>(), hist[1].iter().sum::<f64>()];
+    let mut ratio = Field::new(w as usize, h as usize);
+    for (i, &b) in bins.iter().enumerate() {
+        ratio.data[i] = (hist[1][b] / totals[1]).ln() - (hist[0][b] / totals[0]).ln();
+    }
+    ratio
+}
+
+/// Fills every background region that does not touch the image border.
+pub fn fill_holes(mask: &GrayImage) -> GrayImage {
+    let (w, h) = mask.dimensions();
+    let mut outside = vec![false; (w * h) as usize];
+    let mut stack: Vec<(u32, u32)> = Vec::new();
+    for x in 0..w {
+        stack.push((x, 0));
+        stack.push((x, h - 1));
+    }
+    for y in 0..h {
+        stack.push((0, y));
+        stack.push((w - 1, y));
+    }
+    while let Some((x, y)) = stack.pop() {
+        let i = (y * w + x) as usize;
+        if outside[i] || mask.get_pixel(x, y).0[0] > 0 {
+            continue;
+        }
+        outside[i] = true;
+        if x > 0 {
+            stack.push((x - 1, y));
+        }
+        if x + 1 < w {
+            stack.push((x + 1, y));
+        }
+        if y > 0 {
+            stack.push((x, y - 1));
+        }
+        if y + 1 < h {
+            stack.push((x, y + 1));
+        }
+    }
+    GrayImage::from_fn(w, h, |x, y| {
+        Luma([if outside[(y * w + x) as usize] {
+            0
+        } else {
+            255
+        }])
+    })
+}
+
+/// Bounding box of a mask's set pixels, in pixel-edge coordinates (`None` when empty).
+pub fn mask_bounds(mask: &GrayImage) -> Option<(DVec2, DVec2)> {
+    let mut lo = DVec2::splat(f64::INFINITY);
+    let mut hi = DVec2::splat(f64::NEG_INFINITY);
+    for (x, y, p) in mask.enumerate_pixels() {
+        if p.0[0] > 0 {
+            lo = lo.min(DVec2::new(x as f64, y as f64));
+            hi = hi.max(DVec2::new(x as f64 + 1.0, y as f64 + 1.0));
+        }
+    }
+    (lo.x.is_finite()).then_some((lo, hi))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A synthetic photo: a sharp, textured subject on the left half running off the frame,
+    /// a smooth blurred background on the right.
+    fn focus_photo() -> RgbaImage {
+        let mut rng = super::super::rng::Rng::new(3);
+        RgbaImage::from_fn(200, 120, |x, _| {
+            let v = if x < 100 {
+                (90.0 + 80.0 * rng.uniform()) as u8
+            } else {
+                (200.0 + 0.1 * x as f64) as u8
+            };
+            image::Rgba([v, v, v, 255])
+        })
+    }
+
+    #[test]
+    fn only_the_blurry_part_of_the_border_seeds_the_background() {
+        let small = focus_photo();
+        let (w, h) = small.dimensions();
+        let band: Vec<bool> = (0..(w * h) as usize)
+            .map(|i| {
+                let (x, y) = (i as u32 % w, i as u32 / w);
+                x < 8 || y < 8 || x >= w - 8 || y >= h - 8
+            })
+            .collect();
+        let seeds = blurry_seeds(&small, &band).expect("a blurry part");
+        let at = |x: u32, y: u32| seeds[(y * w + x) as usize];
+        assert!(at(196, 60) && at(150, 2), "the blurred side seeds");
+        assert!(!at(2, 60) && !at(50, 2), "the sharp subject does not");
+        // A uniformly sharp border has no blurry part.
+        let sharp = RgbaImage::from_fn(w, h, |x, y| {
+            let v = if (x + y) % 2 == 0 { 40 } else { 200 };
+            image::Rgba([v, v, v, 255])
+        });
+        assert!(blurry_seeds(&sharp, &band).is_none());
+    }
+}

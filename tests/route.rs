@@ -1,0 +1,218 @@
+//! Route initialization and the subject's parts, on images written to disk and decoded: the
+//! route visits every chosen fragment exactly once, a two-part image is drawn in both parts,
+//! a thin bar is drawn as its outline, a user's mask of the wrong size is a clear error, and
+//! the bending energy's gradient is exact.
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec2;
+use image::{Rgba, RgbaImage};
+use sld::generate::subject::SubjectChoice;
+use sld::generate::target::Target;
+use sld::generate::{self, GenerateParams, Source, edge_graph, losses, quality, route};
+
+/// Writes `image` as a PNG in `dir` and returns its path.
+fn png(dir: &Path, name: &str, image: &RgbaImage) -> PathBuf {
+    let path = dir.join(name);
+    image.save(&path).unwrap();
+    path
+}
+
+/// A black shape on a transparent background: `inside(x, y)` says which pixels are ink.
+fn shape(w: u32, h: u32, inside: impl Fn(f64, f64) -> bool) -> RgbaImage {
+    RgbaImage::from_fn(w, h, |x, y| {
+        if inside(x as f64 + 0.5, y as f64 + 0.5) {
+            Rgba([0, 0, 0, 255])
+        } else {
+            Rgba([0, 0, 0, 0])
+        }
+    })
+}
+
+fn quick(steps: usize) -> GenerateParams {
+    let mut p = GenerateParams::default();
+    p.optimize.steps = steps;
+    p.optimize.samples = 1200;
+    p
+}
+
+/// The distance from `q` to the polyline.
+fn distance_to(line: &[DVec2], q: DVec2) -> f64 {
+    line.windows(2)
+        .map(|w| sld::geom::distance_to_segment(q, w[0], w[1]))
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn the_route_visits_every_chosen_fragment_exactly_once() {
+    let target = Target::from_file(Path::new("fixtures/zebra.png"), &SubjectChoice::Auto).unwrap();
+    let fragments = edge_graph::trace(&target);
+    let chosen = route::select(&fragments, 0.6, &target);
+    assert!(chosen.len() > 20, "{} fragments chosen", chosen.len());
+    let line = route::plan(&target, &fragments, &chosen, route::RouteEnds::Free);
+    let dense = quality::resample(&line, 0.5);
+    for &i in &chosen {
+        let f = &fragments[i];
+        // Visited: every point of the fragment lies on the route.
+        let worst = f
+            .points
+            .iter()
+            .map(|&q| distance_to(&line, q))
+            .fold(0.0, f64::max);
+        assert!(worst <= 1.0, "fragment {i} is {worst:.2} px off the route");
+        // Once: the route does not run along it a second time (its length within 1 px of
+        // the fragment is about the fragment's own, not twice it).
+        let near: f64 = dense
+            .windows(2)
+            .filter(|w| f.points.iter().any(|q| q.distance(w[0]) <= 1.0))
+            .map(|w| w[0].distance(w[1]))
+            .sum();
+        assert!(
+            near < 1.5 * f.length + 6.0,
+            "fragment {i} ({:.0} px) has {near:.0} px of route along it",
+            f.length
+        );
+    }
+}
+
+#[test]
+fn a_two_part_image_is_drawn_in_both_parts() {
+    let dir = tempfile::tempdir().unwrap();
+    // Two discs far apart: the old generator kept the larger part only.
+    let image = shape(400, 200, |x, y| {
+        (x - 100.0).hypot(y - 100.0) < 60.0 || (x - 300.0).hypot(y - 100.0) < 45.0
+    });
+    let path = png(dir.path(), "two.png", &image);
+    let g = generate::generate(&Source::Image(path), &quick(150), |_| {}).unwrap();
+    let d = &g.drawing;
+    let line: Vec<DVec2> = d
+        .curve
+        .sample(20 * d.curve.spans() + 1)
+        .into_iter()
+        .map(|p| d.source.to_source(p))
+        .collect();
+    for (centre, r) in [
+        (DVec2::new(100.0, 100.0), 60.0),
+        (DVec2::new(300.0, 100.0), 45.0),
+    ] {
+        let rim: Vec<DVec2> = (0..72)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 72.0;
+                centre + r * DVec2::new(a.cos(), a.sin())
+            })
+            .collect();
+        let covered = rim.iter().filter(|&&q| distance_to(&line, q) < 4.0).count();
+        assert!(
+            covered > 60,
+            "disc at {centre}: {covered} of 72 rim points drawn"
+        );
+    }
+}
+
+#[test]
+fn a_thin_bar_is_drawn_as_its_outline() {
+    let dir = tempfile::tempdir().unwrap();
+    // A bar 8 px wide and 200 px long.
+    let image = shape(300, 60, |x, y| {
+        (50.0..250.0).contains(&x) && (26.0..34.0).contains(&y)
+    });
+    let path = png(dir.path(), "bar.png", &image);
+    let g = generate::generate(&Source::Image(path), &quick(200), |_| {}).unwrap();
+    let d = &g.drawing;
+    let line: Vec<DVec2> = d
+        .curve
+        .sample(40 * d.curve.spans() + 1)
+        .into_iter()
+        .map(|p| d.source.to_source(p))
+        .collect();
+    // The line crosses the midline only near the bar's ends.
+    let mid = 30.0;
+    for w in line.windows(2) {
+        if (w[0].y - mid) * (w[1].y - mid) < 0.0 {
+            let x = 0.5 * (w[0].x + w[1].x);
+            assert!(
+                !(70.0..230.0).contains(&x),
+                "the line crosses the bar's midline at x = {x:.1}"
+            );
+        }
+    }
+    // And it runs along both long sides.
+    for side in [26.0, 34.0] {
+        let along = (60..240)
+            .step_by(10)
+            .filter(|&x| distance_to(&line, DVec2::new(x as f64, side)) < 2.0)
+            .count();
+        assert!(along >= 16, "side y = {side}: {along} of 18 points drawn");
+    }
+}
+
+#[test]
+fn a_mask_of_the_wrong_size_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let mask = png(dir.path(), "mask.png", &shape(50, 50, |_, _| true));
+    let choice = SubjectChoice::Mask(mask.clone());
+    let Err(err) = Target::from_file(Path::new("fixtures/horse.png"), &choice) else {
+        panic!("a 50×50 mask for a 400×328 image was accepted");
+    };
+    let message = err.to_string();
+    assert!(
+        message.contains("mask.png") && message.contains("50×50") && message.contains("400×328"),
+        "{message}"
+    );
+    // A mask of the right size is used as the subject.
+    let right = png(
+        dir.path(),
+        "right.png",
+        &RgbaImage::from_fn(400, 328, |x, _| {
+            if x < 200 {
+                Rgba([255, 255, 255, 255])
+            } else {
+                Rgba([0, 0, 0, 255])
+            }
+        }),
+    );
+    let t =
+        Target::from_file(Path::new("fixtures/horse.png"), &SubjectChoice::Mask(right)).unwrap();
+    assert_eq!(t.method.name(), "mask");
+}
+
+#[test]
+fn bending_gradient_matches_finite_differences() {
+    let pts: Vec<DVec2> = (0..40)
+        .map(|i| {
+            let t = i as f64 / 39.0;
+            DVec2::new(
+                50.0 + 300.0 * t + 3.0 * (i % 3) as f64,
+                200.0 + 80.0 * (7.0 * t).sin(),
+            )
+        })
+        .collect();
+    let mut grad = vec![DVec2::ZERO; pts.len()];
+    losses::bending(&pts, 2.0, &mut grad);
+    let h = 1e-5;
+    for i in 0..pts.len() {
+        for axis in 0..2 {
+            let eval = |d: f64| {
+                let mut x = pts.clone();
+                x[i][axis] += d;
+                let mut g = vec![DVec2::ZERO; x.len()];
+                2.0 * losses::bending(&x, 1.0, &mut g)
+            };
+            let fd = (eval(h) - eval(-h)) / (2.0 * h);
+            let err = (fd - grad[i][axis]).abs() / (1.0 + fd.abs());
+            assert!(
+                err < 1e-5,
+                "sample {i} axis {axis}: fd {fd} vs {}",
+                grad[i][axis]
+            );
+        }
+    }
+    // It is the discrete ∫κ² ds: a circle of radius r gives about 2π / r.
+    let r = 40.0;
+    let circle: Vec<DVec2> = (0..=400)
+        .map(|k| r * DVec2::from_angle(k as f64 * std::f64::consts::TAU / 400.0))
+        .collect();
+    let e = losses::bending(&circle, 1.0, &mut vec![DVec2::ZERO; circle.len()]);
+    let want = std::f64::consts::TAU / r;
+    assert!((e - want).abs() < 0.01 * want, "{e} vs {want}");
+}
