@@ -19,6 +19,8 @@ pub enum Bench {
         /// Also write a contact sheet: every drawing over its faded image, with its verdict.
         #[arg(long)]
         sheet: Option<PathBuf>,
+        #[command(flatten)]
+        knobs: GenerateKnobs,
     },
     /// Estimator throughput: parse and plan a synthetic job of short moves.
     Estimate {
@@ -60,6 +62,46 @@ pub enum Bench {
     },
 }
 
+/// Generator settings to calibrate (each defaults to `sld generate`'s).
+#[derive(Debug, Clone, clap::Args)]
+pub struct GenerateKnobs {
+    #[arg(long)]
+    detail: Option<f64>,
+    #[arg(long)]
+    steps: Option<usize>,
+    #[arg(long)]
+    shortening: Option<f64>,
+    #[arg(long)]
+    bending: Option<f64>,
+    /// Diagnostic: give the generator the grading subject as its `--mask` (what the line would
+    /// score with a perfect segmentation; not a verdict on the generator).
+    #[arg(long)]
+    ideal_subject: bool,
+}
+
+impl GenerateKnobs {
+    fn params(&self, image: &std::path::Path) -> GenerateParams {
+        let mut p = GenerateParams::default();
+        if let Some(d) = self.detail {
+            p.detail = d;
+        }
+        if let Some(s) = self.steps {
+            p.optimize.steps = s;
+        }
+        if let Some(s) = self.shortening {
+            p.optimize.shortening = s;
+        }
+        if let Some(b) = self.bending {
+            p.optimize.bending = b;
+        }
+        let mask = sld::generate::grade::mask_path(image);
+        if self.ideal_subject && mask.exists() {
+            p.subject = sld::generate::subject::SubjectChoice::Mask(mask);
+        }
+        p
+    }
+}
+
 #[derive(Debug, clap::Args)]
 pub struct Args {
     #[command(subcommand)]
@@ -68,7 +110,11 @@ pub struct Args {
 
 pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     match args.bench {
-        Bench::Generate { images, sheet } => bench_generate(&images, sheet.as_deref()),
+        Bench::Generate {
+            images,
+            sheet,
+            knobs,
+        } => bench_generate(&images, sheet.as_deref(), &knobs),
         Bench::Tour { sizes } => bench_tour(&sizes),
         Bench::Fit { drawings } => bench_fit(&drawings),
         Bench::Estimate { lines } => bench_estimate(lines),
@@ -77,7 +123,11 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     }
 }
 
-fn bench_generate(images: &[PathBuf], sheet: Option<&std::path::Path>) -> anyhow::Result<()> {
+fn bench_generate(
+    images: &[PathBuf],
+    sheet: Option<&std::path::Path>,
+    knobs: &GenerateKnobs,
+) -> anyhow::Result<()> {
     use sld::drawing::sheet::Tile;
     use sld::generate::grade::{Grader, failures};
     println!(
@@ -93,7 +143,7 @@ fn bench_generate(images: &[PathBuf], sheet: Option<&std::path::Path>) -> anyhow
         let grader = Grader::open(image)?;
         let tsp_line = grader.tsp_art(1);
         let tsp = grader.grade(&tsp_line);
-        let params = GenerateParams::default();
+        let params = knobs.params(image);
         let started = Instant::now();
         let g = generate::generate(&Source::Image(image.clone()), &params, |_| {})?;
         let secs = started.elapsed().as_secs_f64();

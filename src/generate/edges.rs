@@ -1,7 +1,7 @@
-//! Edge maps on the canvas: what the line should draw. Clean images use Canny plus the
-//! subject's outline (section 10 of the method); photos the dark lines a sketch would draw
-//! (a difference of Gaussians with hysteresis, thinned to centre lines) plus the stretches of
-//! outline an image edge backs (see `EdgeSettings`).
+//! Edge maps on the canvas: what the line should draw — the subject's outline (section 10 of
+//! the method), strokes of ink as their centre lines, and the colour steps between patches
+//! (see [`EdgeSettings`]). Photos and clip art are read the same way: which of these edges is
+//! worth drawing is the route's choice, by salience ([`super::route`]).
 
 use super::field::Field;
 use super::imageops::{
@@ -21,32 +21,23 @@ pub enum Edge {
     Contour,
 }
 
-/// How edges are detected. Clean images (alpha, flat backgrounds) draw what an artist would
-/// ink: the outline; strokes (a clip art's dark outlines, line art, a zebra's stripes, light
-/// letters on a dark sign) as their centre lines, found by morphological top-hats; and Canny's
-/// colour steps between patches — each kept only where no edge of a higher kind already runs
-/// within a few pixels, so a stroke is one line, not its two sides, and a patch's dark outline
-/// is not doubled. Photos draw what a sketch of them would: their texture (fur, grain) makes
-/// Canny steps a meander of short strokes, and their mask is a guess. There the interior
-/// edges are the photo's dark lines (eyes, nose and mouth, stripes; [`dark_lines`]) at two
-/// scales, and the outline counts only where a Canny edge backs it (thresholds at a percentile
-/// of the gradient in the mask), in runs long enough to be the subject's silhouette.
+/// How edges are detected: what an artist would ink — the outline; strokes (a clip art's dark
+/// outlines, line art, a zebra's stripes, dark letters on a sign) as their centre lines, found
+/// by morphological top-hats; and Canny's colour steps between patches — each kept only where
+/// no edge of a higher kind already runs within a few pixels, so a stroke is one line, not its
+/// two sides, and a patch's dark outline is not doubled. A photo's texture gives many short,
+/// weak fragments among these; the route leaves them out by salience. (Photos once had their
+/// own edges — only dark lines and the stretches of outline an image edge backed — which drew
+/// an eye and a nose but recalled 40–145 px of the grading edges; the same edges as clip art
+/// draw their subjects, BENCHMARKS.md.)
 #[derive(Debug, Clone, Copy)]
 pub struct EdgeSettings {
     /// Canny's σ.
     sigma: f64,
-    /// `Some(p)`: Canny's high threshold is the p-th percentile of the gradient in the mask.
-    percentile: Option<f64>,
-    /// Whether Canny's steps are interior edges (else they only back the outline).
-    canny_interior: bool,
     /// Interior fragments smaller than this (pixels) are dropped unless they touch the outline.
     min_fragment: usize,
-    /// Dark lines, each scale with its σ, as interior edges (photos).
-    dark_lines: &'static [DarkLines],
-    /// Strokes found by top-hats, drawn as their centre lines (clean images).
-    strokes: Option<Strokes>,
-    /// `Some(min)`: the outline only within 3 px of a Canny edge, in runs of at least `min` px.
-    backed_outline: Option<usize>,
+    /// Strokes found by top-hats, drawn as their centre lines.
+    strokes: Strokes,
     /// Interior edges count this far (px) outside the mask.
     reach: u8,
 }
@@ -62,70 +53,19 @@ struct Strokes {
 }
 
 impl EdgeSettings {
-    /// The settings for a photo or a clean image.
-    pub fn new(photo: bool) -> Self {
-        match photo {
-            true => EdgeSettings {
-                sigma: 4.0,
-                percentile: Some(0.88),
-                canny_interior: false,
-                min_fragment: 30,
-                dark_lines: &PHOTO_LINES,
-                strokes: None,
-                backed_outline: Some(80),
-                // The mask of a photo can cut through a feature (an eye at the cheek's edge).
-                reach: 24,
-            },
-            false => EdgeSettings::CLEAN,
-        }
-    }
-
-    /// Clean images: strokes up to 16 px wide and 0.18 deep (black letters on red), Canny (σ = 2, thresholds 8 and 24), fragments
-    /// of 40 px, the outline.
-    pub const CLEAN: EdgeSettings = EdgeSettings {
+    /// Strokes up to 16 px wide and 0.18 deep (black letters on red), Canny at σ = 2 px with
+    /// thresholds 8 and 24, fragments of 40 px, the outline.
+    pub const DEFAULT: EdgeSettings = EdgeSettings {
         sigma: 2.0,
-        percentile: None,
-        canny_interior: true,
         min_fragment: 40,
-        dark_lines: &[],
-        strokes: Some(Strokes {
+        strokes: Strokes {
             radius: 8,
             low: 0.08,
             high: 0.18,
-        }),
-        backed_outline: None,
+        },
         reach: 4,
     };
 }
-
-/// Settings of [`dark_lines`]: the inner scale σ and the hysteresis thresholds on the
-/// luminance drop (0–1) across a line.
-#[derive(Debug, Clone, Copy)]
-struct DarkLines {
-    sigma: f64,
-    low: f64,
-    high: f64,
-}
-
-/// Photos' dark lines: σ = 3 px holds an eye's rim; σ = 5 px a nose, a mouth and a tabby's
-/// stripes. The high threshold 0.06 was measured on chelsea.png: 0.045 also keeps cheek
-/// markings that pull the line across the face, 0.07 loses the stripes.
-const PHOTO_LINES: [DarkLines; 2] = [
-    DarkLines {
-        sigma: 3.0,
-        low: 0.02,
-        high: 0.06,
-    },
-    DarkLines {
-        sigma: 5.0,
-        low: 0.02,
-        high: 0.06,
-    },
-];
-
-/// Fewer edge pixels than this in a photo's edge map (a third of an eye's rim) and it is drawn
-/// with the clean-image edges.
-pub const MIN_PHOTO_EDGES: usize = 100;
 
 /// A stroke's centre line closer than this (px) to the outline is the outline's own ink (a
 /// clip art's dark contour, a thin leg): the outline draws it.
@@ -148,8 +88,8 @@ pub struct EdgeMap {
 }
 
 /// The edge map: the 1-px mask contour (section 10 of the method) except where the mask is
-/// cut by the image's frame, strokes' centre lines, and interior steps (Canny) or a photo's
-/// dark lines inside the mask dilated by the reach, short fragments dropped.
+/// cut by the image's frame, strokes' centre lines, and interior steps (Canny) inside the
+/// mask dilated by the reach, short fragments dropped.
 pub fn edge_map(
     gray: &Field,
     mask: &[bool],
@@ -175,59 +115,21 @@ pub fn edge_map(
         .collect();
     let pre = gray.blur((settings.sigma * settings.sigma - 1.96).max(0.0).sqrt());
     let gradient = sobel(&pre.blur(1.4));
-    let (low, high) = match settings.percentile {
-        None => (8.0, 24.0),
-        Some(p) => {
-            let mut g: Vec<f64> = (0..n * n)
-                .filter(|&i| mask[i])
-                .map(|i| gradient[i])
-                .collect();
-            g.sort_by(f64::total_cmp);
-            let high = g[((g.len() as f64 * p) as usize).min(g.len().saturating_sub(1))];
-            // A floor keeps smooth shading (a gradient) from being read as edges.
-            let high = high.max(30.0);
-            (0.4 * high as f32, high as f32)
-        }
-    };
-    let canny = from_gray(&imageproc::edges::canny(
-        &field_to_gray(&pre),
-        low,
-        high.max(low),
-    ));
+    // Thresholds on the Sobel magnitude of 0–255 values: low enough for a clip art's pale
+    // patches; a photo's texture gives short, weak fragments the route leaves out.
+    let canny = from_gray(&imageproc::edges::canny(&field_to_gray(&pre), 8.0, 24.0));
     // Strokes of ink that make up the subject are drawn along their centre lines.
-    let (outline, ink_centres) = if settings.strokes.is_some() {
-        stroke_outline(opaque, &outline, n)
-    } else {
-        (outline, vec![false; n * n])
-    };
-    let contour: Vec<bool> = match settings.backed_outline {
-        None => outline,
-        Some(min_run) => {
-            let near = dilate_square(&canny, n, 3);
-            let backed: Vec<bool> = (0..n * n).map(|i| outline[i] && near[i]).collect();
-            long_runs(&backed, n, min_run)
-        }
-    };
+    let (contour, ink_centres) = stroke_outline(opaque, &outline, n);
     let grown = dilate(mask, n, settings.reach);
     let near_contour = dilate_square(&contour, n, 2);
-    let mut lines = vec![false; n * n];
-    let mut depth = vec![0.0f64; n * n];
-    for &scale in settings.dark_lines {
-        let (found, response) = dark_lines(gray, scale);
-        for i in 0..n * n {
-            lines[i] |= found[i];
-            depth[i] = depth[i].max(response[i]);
-        }
-    }
-    let mut lines = thin(&lines, n);
-    for i in 0..n * n {
-        if ink_centres[i] {
-            lines[i] = true;
-            depth[i] = 1.0;
-        }
-    }
+    let mut lines = ink_centres.clone();
+    let mut depth: Vec<f64> = ink_centres
+        .iter()
+        .map(|&c| f64::from(u8::from(c)))
+        .collect();
     let mut stroke_ink = vec![false; n * n];
-    if let Some(strokes) = settings.strokes {
+    {
+        let strokes = settings.strokes;
         let to_outline = distance_field(&contour, n);
         let (dark, dark_depth) = top_hat(gray, strokes, true);
         let dark_centre = thin(&dark, n);
@@ -257,7 +159,7 @@ pub fn edge_map(
     }
     let interior: Vec<bool> = (0..n * n)
         .map(|i| {
-            let step = settings.canny_interior && canny[i] && !stroke_ink[i];
+            let step = canny[i] && !stroke_ink[i];
             (step || lines[i]) && grown[i]
         })
         .collect();
@@ -386,25 +288,6 @@ fn dilate_square(on: &[bool], width: usize, r: u8) -> Vec<bool> {
     ))
 }
 
-/// Dark lines by a difference of Gaussians with hysteresis: the pixels where
-/// `G_σ − G_1.6σ < −τ_low`, in connected regions that somewhere reach `−τ_high`. The low
-/// threshold keeps an eye's outline whole; the high one drops the faint marks of texture.
-fn dark_lines(gray: &Field, lines: DarkLines) -> (Vec<bool>, Vec<f64>) {
-    let n = gray.width;
-    let (a, b) = (gray.blur(lines.sigma), gray.blur(1.6 * lines.sigma));
-    let response: Vec<f64> = (0..n * n).map(|i| b.data[i] - a.data[i]).collect();
-    let low: Vec<bool> = response.iter().map(|&r| r > lines.low).collect();
-    let (labels, _) = components(&low, n);
-    let strong: std::collections::HashSet<u32> = (0..n * n)
-        .filter(|&i| labels[i] > 0 && response[i] > lines.high)
-        .map(|i| labels[i])
-        .collect();
-    (
-        labels.iter().map(|l| strong.contains(l)).collect(),
-        response,
-    )
-}
-
 /// The pixels of `on` in 8-connected runs of at least `min` pixels.
 fn long_runs(on: &[bool], n: usize, min: usize) -> Vec<bool> {
     let (labels, size) = components(on, n);
@@ -421,34 +304,6 @@ pub fn distance_to_edges(edges: &[Edge]) -> Field {
 mod tests {
     use super::*;
     use crate::generate::imageops::count;
-
-    #[test]
-    fn dark_lines_keep_strong_strokes_whole_and_drop_faint_ones() {
-        let n = 128;
-        let mut gray = Field::new(n, n);
-        gray.data.fill(0.8);
-        for x in 10..118 {
-            // A dark stroke fading out to the right: kept whole by the low threshold.
-            let depth = (0.5 - 0.35 * (x as f64 - 60.0) / 30.0).clamp(0.15, 0.5);
-            for y in 30..34 {
-                gray.data[y * n + x] = 0.8 - depth;
-            }
-            // A faint stroke on its own: dropped.
-            for y in 90..94 {
-                gray.data[y * n + x] = 0.65;
-            }
-        }
-        let (lines, _) = dark_lines(&gray, PHOTO_LINES[0]);
-        let on_row = |y0: usize, x0: usize, x1: usize| {
-            (y0 - 4..y0 + 8)
-                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
-                .filter(|&(x, y)| lines[y * n + x])
-                .count()
-        };
-        assert!(on_row(30, 20, 70) > 0, "strong part");
-        assert!(on_row(30, 85, 110) > 0, "faint end of the strong stroke");
-        assert_eq!(on_row(90, 10, 118), 0, "faint stroke");
-    }
 
     #[test]
     fn long_runs_drop_short_pieces() {

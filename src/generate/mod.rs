@@ -190,9 +190,9 @@ pub const TOUR_STEPS: usize = 1500;
 /// Control points of a route's initial curve are this far apart (canvas px).
 pub const ROUTE_SPACING: f64 = 5.0;
 
-/// Final λ_sparse for photos. Their edge maps are thin dark lines, which hold the weights
-/// less than a clip-art outline does: at the default 1000, chelsea.png kept 14–32 of 385
-/// points (seeds 1–4) and lost its eyes; at 300 it keeps 64–101 and draws them.
+/// Final λ_sparse for photos. Their strokes are thin and scattered and hold the weights less
+/// than a clip-art outline does: with a tour at the default 1000, chelsea.png kept 14–32 of
+/// 385 points (seeds 1–4) and lost its eyes; at 300 it kept 64–101 and drew them.
 pub const PHOTO_SPARSITY: f64 = 300.0;
 
 impl GenerateParams {
@@ -416,10 +416,10 @@ pub fn build_guidance(
         SubjectMethod::Alpha => 0.2,
         _ => 1.0,
     });
-    // A photo's features are its dark lines (its outline is a guess of the segmentation,
-    // kept only where an image edge backs it). Thin and few, they need three times a
-    // clip-art contour's pull: at weight 3, chelsea.png's line shrank to 34–41 of 385 points
-    // (one eye, a nose); at 9 it keeps 64–82 (seeds 1–2) and draws both eyes.
+    // A photo's features are its strokes (its outline is a guess of the segmentation). Thin
+    // and few, they need three times a clip-art contour's pull: with a tour at weight 3,
+    // chelsea.png's line shrank to 34–41 of 385 points (one eye, a nose); at 9 it kept 64–82
+    // (seeds 1–2) and drew both eyes.
     let weights = EdgeWeights {
         contour: 3.0,
         interior,

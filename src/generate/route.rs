@@ -23,7 +23,12 @@ use super::target::{CANVAS, Target};
 /// the total stays within the length budget ([`length_budget`]). At 1 every fragment is kept.
 pub fn select(fragments: &[Fragment], detail: f64, target: &Target) -> Vec<usize> {
     let detail = detail.clamp(0.0, 1.0);
-    let min_salience = MIN_SALIENCE * (1.0 - detail);
+    let texture = if target.is_photo() {
+        PHOTO_TEXTURE
+    } else {
+        1.0
+    };
+    let min_salience = texture * MIN_SALIENCE * (1.0 - detail);
     let budget = length_budget(target, detail);
     let mut chosen: Vec<usize> = (0..fragments.len())
         .filter(|&i| fragments[i].kind == Edge::Contour)
@@ -79,32 +84,41 @@ pub fn select(fragments: &[Fragment], detail: f64, target: &Target) -> Vec<usize
 
 /// Interior fragments less salient than this (px of length × contrast × kind weight) are
 /// dropped at detail 0; the bar falls linearly to nothing at detail 1.
-const MIN_SALIENCE: f64 = 40.0;
+const MIN_SALIENCE: f64 = 15.0;
 
-/// The length (canvas px) the chosen fragments may add up to, a sparse line's: about half as
-/// long as a stippled tour through the subject. A tour through N evenly spaced points (Lloyd-
-/// relaxed, so nearly hexagonal: each about 1.07·√(A/N) from the next) over an area A is
-/// about 1.07·√(N·A) long, and with a density ∝ ρ the area that counts is (∫√ρ)² / ∫ρ (as in
-/// Beardwood–Halton–Hammersley). With ρ = (1 − gray)² over the subject, as TSP art spreads its
-/// stipples, and N = 1000, half of it is 16.9·Σd / √Σd² with d = 1 − gray. The budget is that at detail 0.4 (a share goes to
-/// bridges), scaling with detail, and unlimited at 1.
+/// The length (canvas px) the chosen fragments may add up to. A sparse line is about half as
+/// long as TSP art of the same subject (Kaplan & Bosch: 1,000 stipples spread by darkness
+/// `(1 − gray)²`, relaxed by 30 Lloyd steps, one tour), so the budget is that tour's length
+/// times `detail` (half of it at the default 0.5; a share of it goes to bridges), and
+/// unlimited at 1. Estimating the tour from the inked area instead (Beardwood–Halton–
+/// Hammersley) was 15–30 % off on line art and thin legs, where a tour runs out and back.
 pub fn length_budget(target: &Target, detail: f64) -> f64 {
     if detail >= 1.0 {
         return f64::INFINITY;
     }
-    let (sum, sum2) = target
+    BRIDGE_SHARE * tsp_art_length(target) * detail
+}
+
+/// Length (canvas px) of a TSP-art tour of the subject, with its own fixed seed so that it
+/// does not depend on `--seed`.
+pub fn tsp_art_length(target: &Target) -> f64 {
+    let n = target.canvas.width as usize;
+    let density: Vec<f64> = target
         .mask
         .iter()
         .zip(&target.gray.data)
-        .filter(|(m, _)| **m)
-        .fold((0.0, 0.0), |(s, s2), (_, g)| {
-            (s + (1.0 - g), s2 + (1.0 - g) * (1.0 - g))
-        });
-    BRIDGE_SHARE * 16.9 * sum / sum2.sqrt().max(1e-9) * detail / 0.4
+        .map(|(&m, &g)| if m { (1.0 - g).powi(2) } else { 0.0 })
+        .collect();
+    let mut rng = super::rng::Rng::new(TSP_ART_SEED);
+    let points = super::stipple::stipple(&density, n, n, 1000, 30, &mut rng);
+    let path = super::tour::open_path(&points);
+    super::tour::path_length(&points, &path)
 }
 
+const TSP_ART_SEED: u64 = 0x5EED;
+
 /// The part of the length budget left to fragments; bridges take the rest.
-const BRIDGE_SHARE: f64 = 0.8;
+const BRIDGE_SHARE: f64 = 0.85;
 
 /// An interior fragment with more than [`DOUBLED`] of its points within this distance (px) of
 /// fragments already chosen runs alongside them.

@@ -12,7 +12,7 @@ use glam::DVec2;
 use image::{GrayImage, RgbaImage};
 
 use super::edge_graph::Fragment;
-use super::edges::{Edge, EdgeSettings, MIN_PHOTO_EDGES, distance_to_edges, edge_map};
+use super::edges::{Edge, EdgeSettings, distance_to_edges, edge_map};
 use super::field::Field;
 use super::subject::{
     SubjectChoice, SubjectMethod, mask_bounds, parts, sample_luminance, sample_mask, subject_mask,
@@ -146,14 +146,13 @@ impl Target {
                 gray.data[i] = sample_luminance(image, src);
             }
         }
-        let settings = EdgeSettings::new(photo);
-        let mut map = edge_map(&gray, &canvas_mask, &opaque, &on_frame, settings);
-        // A photo with no dark lines and no edge-backed outline (a soft or blurred picture)
-        // is drawn by the clean-image edges instead of by nothing.
-        let found = |edges: &[Edge]| edges.iter().filter(|&&e| e != Edge::None).count();
-        if photo && found(&map.kinds) < MIN_PHOTO_EDGES {
-            map = edge_map(&gray, &canvas_mask, &opaque, &on_frame, EdgeSettings::CLEAN);
-        }
+        let map = edge_map(
+            &gray,
+            &canvas_mask,
+            &opaque,
+            &on_frame,
+            EdgeSettings::DEFAULT,
+        );
         let edge_distance = distance_to_edges(&map.kinds);
         Target {
             canvas: Canvas {
@@ -172,8 +171,8 @@ impl Target {
         }
     }
 
-    /// Whether the source is a photo (no alpha channel, no flat background): its edges are
-    /// its dark lines.
+    /// Whether the source is a photo (no alpha channel, no flat background): its lines weigh
+    /// more in the coverage term and its sparsity ramp is gentler.
     pub fn is_photo(&self) -> bool {
         self.photo
     }
