@@ -23,12 +23,7 @@ use super::target::{CANVAS, Target};
 /// the total stays within the length budget ([`length_budget`]). At 1 every fragment is kept.
 pub fn select(fragments: &[Fragment], detail: f64, target: &Target) -> Vec<usize> {
     let detail = detail.clamp(0.0, 1.0);
-    let texture = if target.is_photo() {
-        PHOTO_TEXTURE
-    } else {
-        1.0
-    };
-    let min_salience = texture * MIN_SALIENCE * (1.0 - detail);
+    let min_salience = MIN_SALIENCE * (1.0 - detail);
     let budget = length_budget(target, detail);
     let mut chosen: Vec<usize> = (0..fragments.len())
         .filter(|&i| fragments[i].kind == Edge::Contour)
