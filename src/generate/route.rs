@@ -19,8 +19,11 @@ use super::imageops::dilate;
 use super::target::{CANVAS, Target};
 
 /// Which fragments the drawing keeps at `detail` ∈ [0, 1): every outline fragment, then the
-/// interior ones by decreasing salience, each unless it runs alongside one already kept, while
-/// the total stays within the length budget ([`length_budget`]). At 1 every fragment is kept.
+/// interior ones by their salience times their novelty — how far (up to [`NOVEL_PX`]) their
+/// points lie from the line already chosen, so the line spreads over the subject instead of
+/// doubling itself — while the total stays within the length budget ([`length_budget`]).
+/// A fragment mostly within [`PARALLEL_PX`] of the chosen line (the inside of a thick border,
+/// the second side of a stroke) is never kept. At 1 every fragment is kept.
 pub fn select(fragments: &[Fragment], detail: f64, target: &Target) -> Vec<usize> {
     let detail = detail.clamp(0.0, 1.0);
     let min_salience = MIN_SALIENCE * (1.0 - detail);
@@ -28,54 +31,76 @@ pub fn select(fragments: &[Fragment], detail: f64, target: &Target) -> Vec<usize
     let mut chosen: Vec<usize> = (0..fragments.len())
         .filter(|&i| fragments[i].kind == Edge::Contour)
         .collect();
-    let mut interior: Vec<usize> = (0..fragments.len())
-        .filter(|&i| fragments[i].kind != Edge::Contour)
-        .collect();
-    interior.sort_by(|&a, &b| {
-        fragments[b]
-            .salience()
-            .total_cmp(&fragments[a].salience())
-            .then(a.cmp(&b))
-    });
-    let mut taken = PointGrid::new(
-        &chosen
-            .iter()
-            .flat_map(|&i| fragments[i].points.iter().copied())
-            .collect::<Vec<_>>(),
-        PARALLEL_PX,
-    );
     let mut taken_points: Vec<DVec2> = chosen
         .iter()
         .flat_map(|&i| fragments[i].points.iter().copied())
         .collect();
+    let mut taken = PointGrid::new(&taken_points, NOVEL_PX);
+    let novelty = |f: &Fragment, taken: &PointGrid, points: &[DVec2]| {
+        let (mut sum, mut parallel) = (0.0, 0usize);
+        for &q in &f.points {
+            let d = taken
+                .nearest(points, q)
+                .map_or(NOVEL_PX, |(_, d2)| d2.sqrt().min(NOVEL_PX));
+            sum += d / NOVEL_PX;
+            parallel += usize::from(d < PARALLEL_PX);
+        }
+        let n = f.points.len().max(1) as f64;
+        if parallel as f64 > DOUBLED * n {
+            0.0
+        } else {
+            sum / n
+        }
+    };
     let mut used: f64 = chosen.iter().map(|&i| fragments[i].length).sum();
-    for i in interior {
+    // Lazy greedy: a score only falls as the line grows, so a candidate whose fresh score
+    // still tops the stale ones is the best.
+    let mut heap: std::collections::BinaryHeap<(Score, usize)> = (0..fragments.len())
+        .filter(|&i| fragments[i].kind != Edge::Contour && fragments[i].salience() >= min_salience)
+        .map(|i| (Score(fragments[i].salience()), i))
+        .collect();
+    while let Some((Score(stale), i)) = heap.pop() {
         let f = &fragments[i];
-        if f.salience() < min_salience || used + f.length > budget {
+        if used + f.length > budget {
             continue;
         }
-        // A line running alongside one already drawn (the inside of a thick border, the
-        // second side of a stroke) doubles it: an artist draws it once.
-        let near = f
-            .points
-            .iter()
-            .filter(|&&q| {
-                taken
-                    .nearest(&taken_points, q)
-                    .is_some_and(|(_, d2)| d2 < PARALLEL_PX * PARALLEL_PX)
-            })
-            .count();
-        if near as f64 > DOUBLED * f.points.len() as f64 {
+        let fresh = f.salience() * novelty(f, &taken, &taken_points);
+        if fresh <= 0.0 {
+            continue;
+        }
+        if heap.peek().is_some_and(|(Score(next), _)| fresh < *next) && fresh < stale {
+            heap.push((Score(fresh), i));
             continue;
         }
         used += f.length;
         chosen.push(i);
         taken_points.extend(f.points.iter().copied());
-        taken = PointGrid::new(&taken_points, PARALLEL_PX);
+        taken = PointGrid::new(&taken_points, NOVEL_PX);
     }
     chosen.sort_unstable();
     chosen
 }
+
+/// A totally ordered salience score for the selection's heap (ties by fragment index).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Score(f64);
+
+impl Eq for Score {}
+
+impl PartialOrd for Score {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Score {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+/// Distance (px) from the chosen line beyond which a fragment is wholly new ground.
+const NOVEL_PX: f64 = 28.0;
 
 /// Interior fragments less salient than this (px of length × contrast × kind weight) are
 /// dropped at detail 0; the bar falls linearly to nothing at detail 1.
@@ -115,8 +140,8 @@ const TSP_ART_SEED: u64 = 0x5EED;
 /// The part of the length budget left to fragments; bridges take the rest.
 const BRIDGE_SHARE: f64 = 0.85;
 
-/// An interior fragment with more than [`DOUBLED`] of its points within this distance (px) of
-/// fragments already chosen runs alongside them.
+/// A fragment with more than [`DOUBLED`] of its points within this distance (px) of the
+/// chosen line runs alongside it.
 const PARALLEL_PX: f64 = 6.0;
 const DOUBLED: f64 = 0.6;
 

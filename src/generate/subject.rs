@@ -5,8 +5,8 @@
 //! silhouettes); or, for photos whose border is not one colour, an iterated two-colour-model
 //! segmentation in the manner of GrabCut (border pixels seed the background model, everything
 //! else the subject's, and each pass relabels pixels by the smoothed log-likelihood ratio),
-//! seeded once by the whole border band and once by its out-of-focus part only, the labelling
-//! with the stronger outline kept.
+//! seeded by the whole border band, by its out-of-focus part only, and by what the border
+//! reaches without crossing a colour barrier, the labelling most like one object kept.
 
 use std::path::{Path, PathBuf};
 
@@ -243,9 +243,10 @@ fn median_colour(pixels: &[[f64; 3]]) -> [f64; 3] {
 /// Two colour histograms (8 levels per channel), the background seeded by border pixels and
 /// kept as background, the subject by the rest; eight passes of relabelling by the
 /// log-likelihood ratio smoothed over 2 % of the image (the smoothing stands in for GrabCut's
-/// pairwise term), at a working size of at most 200 pixels. Two seedings are tried — the whole
-/// border band 6 % wide, and only its out-of-focus part (see [`blurry_seeds`]) — and the
-/// labelling whose outline is the stronger colour step wins.
+/// pairwise term), at a working size of at most 200 pixels. Three seedings are tried — the
+/// whole border band 6 % wide, only its out-of-focus part (see [`blurry_seeds`]), and the
+/// background by barrier ([`background_by_barrier`]) — besides that barrier's own labelling,
+/// and the one most like an object ([`objectness`]) wins.
 fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     let (w, h) = image.dimensions();
     let shrink = (w.max(h) as f64 / 200.0).max(1.0);
@@ -283,10 +284,16 @@ fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
         let contrast = outline_contrast(&small, &subject);
         (subject, contrast)
     };
-    let (subject, contrast) = std::iter::once(band.clone())
-        .chain(blurry_seeds(&small, &band))
+    let blurry = blurry_seeds(&small, &band);
+    let barrier = background_by_barrier(&small, blurry.as_deref().unwrap_or(&band));
+    let direct: Vec<bool> = barrier.iter().map(|b| !b).collect();
+    let direct_contrast = outline_contrast(&small, &direct);
+    let (subject, contrast) = [Some(barrier), Some(band.clone()), blurry]
+        .into_iter()
+        .flatten()
         .map(|seeds| label(&seeds))
-        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+        .chain(std::iter::once((direct, direct_contrast)))
+        .max_by(|a, b| objectness(&a.0, a.1, sw, sh).total_cmp(&objectness(&b.0, b.1, sw, sh)))?;
     if contrast < MIN_OUTLINE_CONTRAST {
         return None;
     }
@@ -314,6 +321,94 @@ fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
             m
         });
     Some(mask)
+}
+
+/// How much a labelling looks like one object in front of a background: the colour step
+/// across its outline, less for every part of the image's border it covers (a background
+/// runs off the frame; a subject mostly does not), for its distance from the centre, and for
+/// covering more than 60 % of the image.
+fn objectness(subject: &[bool], contrast: f64, w: u32, h: u32) -> f64 {
+    let (w, h) = (w as usize, h as usize);
+    let on_border = (0..w * h)
+        .filter(|&i| {
+            let (x, y) = (i % w, i / w);
+            x == 0 || y == 0 || x + 1 == w || y + 1 == h
+        })
+        .collect::<Vec<_>>();
+    let touched =
+        on_border.iter().filter(|&&i| subject[i]).count() as f64 / on_border.len().max(1) as f64;
+    let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
+    let half_diagonal = cx.hypot(cy);
+    let (mut spread, mut area) = (0.0, 0usize);
+    for i in (0..w * h).filter(|&i| subject[i]) {
+        let (x, y) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+        spread += (x - cx).hypot(y - cy) / half_diagonal;
+        area += 1;
+    }
+    if area == 0 {
+        return 0.0;
+    }
+    let centred = 1.0 - spread / area as f64;
+    let share = area as f64 / (w * h) as f64;
+    let size = if share > 0.6 {
+        (1.0 - share) / 0.4
+    } else {
+        1.0
+    };
+    contrast * (1.0 - touched) * centred * size
+}
+
+/// Background seeds by salience: the pixels an image's border reaches without crossing a
+/// strong colour barrier. The minimum barrier distance of a pixel to the `sources` (the
+/// border band, or its out-of-focus part) is the least, over paths to them, of the range
+/// (max − min) of each colour channel along the path, summed over channels; it stays low
+/// across a background's texture (grass, clouds) and jumps at an object's outline. Computed by
+/// raster scans (Zhang et al.'s FastMBD), weighted by a mild centre prior, thresholded by
+/// Otsu; the pixels under half the threshold are background.
+fn background_by_barrier(small: &RgbaImage, sources: &[bool]) -> Vec<bool> {
+    let (w, h) = (small.width() as usize, small.height() as usize);
+    let n = w * h;
+    let mut total = vec![0.0f64; n];
+    for c in 0..3 {
+        let v: Vec<f64> = small.pixels().map(|p| p.0[c] as f64).collect();
+        let mut d: Vec<f64> = (0..n)
+            .map(|i| if sources[i] { 0.0 } else { f64::INFINITY })
+            .collect();
+        let (mut hi, mut lo) = (v.clone(), v.clone());
+        for pass in 0..4 {
+            let forward = pass % 2 == 0;
+            for k in 0..n {
+                let i = if forward { k } else { n - 1 - k };
+                let (x, y) = (i % w, i / w);
+                let back: [Option<usize>; 2] = if forward {
+                    [(x > 0).then(|| i - 1), (y > 0).then(|| i - w)]
+                } else {
+                    [(x + 1 < w).then(|| i + 1), (y + 1 < h).then(|| i + w)]
+                };
+                for j in back.into_iter().flatten() {
+                    let (a, b) = (hi[j].max(v[i]), lo[j].min(v[i]));
+                    if a - b < d[i] {
+                        d[i] = a - b;
+                        hi[i] = a;
+                        lo[i] = b;
+                    }
+                }
+            }
+        }
+        for (t, x) in total.iter_mut().zip(&d) {
+            *t += if x.is_finite() { *x } else { 0.0 };
+        }
+    }
+    let top = total.iter().copied().fold(0.0, f64::max).max(1e-9);
+    let (cx, cy, spread) = (w as f64 / 2.0, h as f64 / 2.0, 0.5 * w.max(h) as f64);
+    let salience = GrayImage::from_fn(w as u32, h as u32, |x, y| {
+        let i = y as usize * w + x as usize;
+        let r2 = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)) / (spread * spread);
+        let prior = 0.6 + 0.4 * (-r2).exp();
+        Luma([(255.0 * prior * total[i] / top).round() as u8])
+    });
+    let t = imageproc::contrast::otsu_level(&salience);
+    salience.pixels().map(|p| p.0[0] < t / 2).collect()
 }
 
 /// The out-of-focus part of the border band, when there is one. A photo's subject often runs
