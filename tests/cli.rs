@@ -375,3 +375,76 @@ fn embroidery_errors_name_the_problem() {
         stderr(&out)
     );
 }
+
+#[test]
+fn generate_refuses_a_wrong_mask_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let mask = dir.path().join("mask.png");
+    image::GrayImage::from_pixel(20, 20, image::Luma([255]))
+        .save(&mask)
+        .unwrap();
+    let json = dir.path().join("d.sld.json");
+    let out = sld(&[
+        "generate",
+        "fixtures/horse.png",
+        "--mask",
+        mask.to_str().unwrap(),
+        "-o",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert!(err.contains("mask.png") && err.contains("20×20"), "{err}");
+    assert!(!json.exists(), "a refused run wrote its output");
+    // --detail outside 0..1 is refused the same way.
+    let out = sld(&[
+        "generate",
+        "fixtures/horse.png",
+        "--detail",
+        "1.5",
+        "-o",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(stderr(&out).contains("--detail"));
+}
+
+#[test]
+fn show_mask_draws_the_subjects_outline_in_the_preview() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("d.sld.json");
+    let (plain, masked) = (dir.path().join("a.png"), dir.path().join("b.png"));
+    for (png, extra) in [(&plain, None), (&masked, Some("--show-mask"))] {
+        let mut args = vec![
+            "generate",
+            "fixtures/dolphin.png",
+            "-o",
+            json.to_str().unwrap(),
+            "--preview",
+            png.to_str().unwrap(),
+            "--steps",
+            "50",
+        ];
+        args.extend(extra);
+        let out = sld(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    // The outline's faint blue appears only with --show-mask.
+    let blue = |p: &Path| {
+        image::open(p)
+            .unwrap()
+            .to_rgba8()
+            .pixels()
+            .filter(|px| {
+                let [r, g, b, _] = px.0;
+                b as i32 > r as i32 + 20 && b > g && r > 150
+            })
+            .count()
+    };
+    assert!(
+        blue(&masked) > 200 + blue(&plain),
+        "{} vs {}",
+        blue(&masked),
+        blue(&plain)
+    );
+}

@@ -1,0 +1,185 @@
+//! The benchmark's grading (`sld bench generate`): measurements on lines whose answers are
+//! known, the TSP-art baseline, the pass criteria, the grading subject's sources and errors,
+//! and the contact sheet read back from disk.
+
+use std::path::Path;
+
+use glam::DVec2;
+use image::{Rgba, RgbaImage};
+use sld::drawing::sheet::{self, Tile};
+use sld::generate::grade::{Grade, GradeError, Grader, failures, mask_path};
+
+/// A black disc of radius 100 at (150, 150) on a transparent 300 × 300 image.
+fn disc() -> RgbaImage {
+    RgbaImage::from_fn(300, 300, |x, y| {
+        let d = (x as f64 + 0.5 - 150.0).hypot(y as f64 + 0.5 - 150.0);
+        if d < 100.0 {
+            Rgba([0, 0, 0, 255])
+        } else {
+            Rgba([0, 0, 0, 0])
+        }
+    })
+}
+
+fn circle(g: &Grader, r: f64) -> Vec<DVec2> {
+    (0..=720)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 720.0;
+            g.to_frame(DVec2::new(150.0, 150.0) + r * DVec2::from_angle(a))
+        })
+        .collect()
+}
+
+fn grader() -> Grader {
+    let image = disc();
+    let mask = image::GrayImage::from_fn(300, 300, |x, y| {
+        image::Luma([if image.get_pixel(x, y).0[3] > 0 {
+            255
+        } else {
+            0
+        }])
+    });
+    Grader::new(image, &mask).unwrap()
+}
+
+#[test]
+fn the_subjects_outline_grades_as_precise_complete_and_smooth() {
+    let g = grader();
+    // The frame: the disc's box plus 5 %, 512 px on the long side.
+    assert_eq!((g.width, g.height), (512, 512));
+    let outline = g.grade(&circle(&g, 99.5));
+    assert!(outline.precision_px < 1.0, "{outline:?}");
+    assert!(outline.recall_px < 1.0, "{outline:?}");
+    assert!(
+        outline.outside < 0.01 && outline.overdraw < 0.01,
+        "{outline:?}"
+    );
+    // One turn of 2π over the circle's length.
+    let want = std::f64::consts::TAU / outline.length_diagonals;
+    assert!(
+        (outline.turning_per_diagonal - want).abs() < 0.05 * want,
+        "{outline:?}"
+    );
+    // A circle well inside misses the outline by its offset; one well outside is outside.
+    let inner = g.grade(&circle(&g, 60.0));
+    let zoom = 512.0 / 220.0;
+    assert!((inner.precision_px - 40.0 * zoom).abs() < 3.0, "{inner:?}");
+    assert!(inner.recall_px > 30.0 * zoom, "{inner:?}");
+    let outer = g.grade(&circle(&g, 110.0));
+    assert!(outer.outside > 0.99, "{outer:?}");
+}
+
+#[test]
+fn tsp_art_tours_its_stipples_inside_the_subject() {
+    let g = grader();
+    let tour = g.tsp_art(1);
+    assert_eq!(tour.len(), 1000);
+    let grade = g.grade(&tour);
+    // 1,000 evenly spread points over a disc of radius 233 px: about 1.07 √(N·A) long.
+    let area = std::f64::consts::PI * (100.0f64 * 512.0 / 220.0).powi(2);
+    let expected = 1.07 * (1000.0 * area).sqrt() / g.diagonal();
+    assert!(
+        (grade.length_diagonals - expected).abs() < 0.25 * expected,
+        "{} vs {expected}",
+        grade.length_diagonals
+    );
+    assert!(grade.outside < 0.01, "{grade:?}");
+    // The same seed, the same tour.
+    assert_eq!(tour, g.tsp_art(1));
+}
+
+#[test]
+fn each_criterion_fails_on_its_own() {
+    let tsp = Grade {
+        precision_px: 4.0,
+        recall_px: 2.0,
+        length_diagonals: 10.0,
+        overdraw: 0.0,
+        outside: 0.0,
+        turning_per_diagonal: 50.0,
+    };
+    let good = Grade {
+        precision_px: 1.0,
+        recall_px: 5.0,
+        length_diagonals: 4.0,
+        overdraw: 0.01,
+        outside: 0.01,
+        turning_per_diagonal: 20.0,
+    };
+    assert!(failures(&good, &tsp).is_empty());
+    type Spoil = fn(&mut Grade);
+    let cases: [(&str, Spoil); 6] = [
+        ("precision", |g| g.precision_px = 4.5),
+        ("recall", |g| g.recall_px = 8.5),
+        ("length", |g| g.length_diagonals = 5.5),
+        ("overdraw", |g| g.overdraw = 0.04),
+        ("outside", |g| g.outside = 0.06),
+        ("turning", |g| g.turning_per_diagonal = 36.0),
+    ];
+    for (name, spoil) in cases {
+        let mut bad = good;
+        spoil(&mut bad);
+        assert_eq!(failures(&bad, &tsp), vec![name]);
+    }
+}
+
+#[test]
+fn images_without_alpha_are_graded_against_the_mask_beside_them() {
+    assert_eq!(
+        mask_path(Path::new("fixtures/horse.png")),
+        Path::new("fixtures/masks/horse.png")
+    );
+    let g = Grader::open(Path::new("fixtures/horse.png")).unwrap();
+    assert!(g.subject.iter().filter(|&&s| s).count() > 10_000);
+    let dir = tempfile::tempdir().unwrap();
+    let opaque = dir.path().join("flat.png");
+    RgbaImage::from_pixel(40, 30, Rgba([200, 100, 50, 255]))
+        .save(&opaque)
+        .unwrap();
+    match Grader::open(&opaque) {
+        Err(e @ GradeError::NoMask { .. }) => assert!(e.to_string().contains("masks/flat.png")),
+        Err(e) => panic!("{e}"),
+        Ok(_) => panic!("graded without a subject"),
+    }
+    std::fs::create_dir(dir.path().join("masks")).unwrap();
+    image::GrayImage::new(10, 10)
+        .save(dir.path().join("masks/flat.png"))
+        .unwrap();
+    assert!(matches!(
+        Grader::open(&opaque),
+        Err(GradeError::MaskSize { .. })
+    ));
+}
+
+#[test]
+fn the_contact_sheet_is_written_and_reads_back() {
+    let g = grader();
+    let tiles: Vec<Tile> = ["one", "two", "three"]
+        .into_iter()
+        .enumerate()
+        .map(|(k, name)| Tile {
+            background: g.frame_image(),
+            marks: Some(g.edge_image([80, 160, 255, 110])),
+            lines: vec![(circle(&g, 60.0 + 10.0 * k as f64), tiny_skia::Color::BLACK)],
+            title: format!("{name} PASS"),
+            detail: "prec 1.0".into(),
+            pass: k != 1,
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sheet.png");
+    sheet::write_png(&tiles, 200, 2, &path).unwrap();
+    let img = image::open(&path).unwrap().to_rgba8();
+    // Two columns, two rows of a 200 px tile and its 40 px caption.
+    assert_eq!(img.dimensions(), (400, 480));
+    // The second tile's title is red, the first's green.
+    let reddish = |x0: u32, y0: u32| {
+        (x0..x0 + 150).any(|x| {
+            (y0..y0 + 20).any(|y| {
+                let [r, g, _, _] = img.get_pixel(x, y).0;
+                r > 150 && g < 80
+            })
+        })
+    };
+    assert!(reddish(200, 0) && !reddish(0, 0));
+}
