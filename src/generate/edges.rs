@@ -98,19 +98,26 @@ pub fn edge_map(
     settings: EdgeSettings,
 ) -> EdgeMap {
     let n = CANVAS;
+    // The outline runs round the subject's own pixels, so a wheel's inside or a window is
+    // outlined too (holes too small to draw filled first); the outer outline is drawn always,
+    // a hole's rim is a line chosen like the others.
+    let body = fill_small_holes(opaque, n, MIN_HOLE_PX);
+    let mut hole_rims = vec![false; n * n];
     let outline: Vec<bool> = (0..n * n)
         .map(|i| {
             let (x, y) = (i % n, i / n);
-            mask[i]
-                && !on_frame[i]
-                && (x == 0
-                    || y == 0
-                    || x == n - 1
-                    || y == n - 1
-                    || !mask[i - 1]
-                    || !mask[i + 1]
-                    || !mask[i - n]
-                    || !mask[i + n])
+            if !body[i] || !mask[i] || on_frame[i] {
+                return false;
+            }
+            if x == 0 || y == 0 || x == n - 1 || y == n - 1 {
+                return true;
+            }
+            let near = [i - 1, i + 1, i - n, i + n];
+            if near.iter().any(|&j| !mask[j]) {
+                return true;
+            }
+            hole_rims[i] = near.iter().any(|&j| !body[j]);
+            false
         })
         .collect();
     let pre = gray.blur((settings.sigma * settings.sigma - 1.96).max(0.0).sqrt());
@@ -243,6 +250,32 @@ fn stroke_outline(mask: &[bool], outline: &[bool], n: usize) -> (Vec<bool>, Vec<
         .collect();
     let lines = (0..n * n).map(|i| centre[i] && !hairline[i]).collect();
     (kept, lines)
+}
+
+/// Holes in the subject smaller than this (canvas px²) are filled before its outline is
+/// traced: specks, not openings.
+const MIN_HOLE_PX: usize = 400;
+
+/// `on` with every hole (a region of unset pixels that does not touch the image's border)
+/// smaller than `max` pixels set.
+fn fill_small_holes(on: &[bool], n: usize, max: usize) -> Vec<bool> {
+    let off: Vec<bool> = on.iter().map(|&v| !v).collect();
+    let (labels, sizes) = components(&off, n);
+    let touches: std::collections::HashSet<u32> = labels
+        .iter()
+        .enumerate()
+        .filter(|&(i, &l)| {
+            let (x, y) = (i % n, i / n);
+            l > 0 && (x == 0 || y == 0 || x + 1 == n || y + 1 == n)
+        })
+        .map(|(_, &l)| l)
+        .collect();
+    (0..n * n)
+        .map(|i| {
+            let l = labels[i];
+            on[i] || (l > 0 && !touches.contains(&l) && sizes[&l] < max)
+        })
+        .collect()
 }
 
 /// Strokes of one polarity by a top-hat (dark: closing − image; light: image − opening) with
