@@ -154,6 +154,7 @@ fn sds_pulls_the_curve_toward_what_the_model_knows() {
         samples: 800,
         repulsion: 0.0,
         shortening: 0.0,
+        bending: 0.0,
         sparsity: 0.0,
         ..OptimizeParams::default()
     };
