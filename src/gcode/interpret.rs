@@ -31,6 +31,64 @@ enum Motion {
     ArcCcw,
 }
 
+/// The plane arcs turn in: its two axes (indices into X, Y, Z) and the offset words that go with
+/// them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Plane {
+    /// G17: X, Y with I, J.
+    Xy,
+    /// G18: Z, X with K, I.
+    Zx,
+    /// G19: Y, Z with J, K.
+    Yz,
+}
+
+impl Plane {
+    fn axes(self) -> ([usize; 2], [u8; 2]) {
+        match self {
+            Plane::Xy => ([0, 1], [b'I', b'J']),
+            Plane::Zx => ([2, 0], [b'K', b'I']),
+            Plane::Yz => ([1, 2], [b'J', b'K']),
+        }
+    }
+}
+
+/// Modal group of a G code (in tenths) in GRBL 1.1's parser, and whether it is an axis command
+/// (one that uses the axis words; two in one block are error:24). `None`: unsupported.
+fn g_group(g: u16) -> Option<(u8, bool)> {
+    Some(match g {
+        // Non-modal: dwell, G10, homing and G92 (axis commands but G4 and G53).
+        40 | 530 => (0, false),
+        100 | 280 | 281 | 300 | 301 | 920 | 921 => (0, true),
+        // Motion (G38.x, G80 included).
+        0 | 10 | 20 | 30 | 382..=385 => (1, true),
+        800 => (1, false),
+        170 | 180 | 190 => (2, false),
+        900 | 910 => (3, false),
+        911 => (4, false),
+        930 | 940 => (5, false),
+        200 | 210 => (6, false),
+        400 => (7, false),
+        430 | 431 | 490 => (8, g == 431),
+        540..=590 => (12, false),
+        610 => (13, false),
+        _ => return None,
+    })
+}
+
+/// Modal group of an M code in GRBL's default build (no M7, no M56). `None`: unsupported.
+fn m_group(m: u16) -> Option<u8> {
+    Some(match m {
+        0 | 10 | 20 | 300 => 4,
+        30 | 40 | 50 => 7,
+        80 | 90 => 8,
+        _ => return None,
+    })
+}
+
+/// The largest line number GRBL takes.
+const MAX_LINE_NUMBER: f64 = 9_999_999.0;
+
 /// GRBL's parser state that matters for motion.
 #[derive(Debug, Clone)]
 pub struct MachineState {
@@ -44,7 +102,10 @@ pub struct MachineState {
     feed: Option<f64>,
     pub spindle: Spindle,
     pub power: f64,
-    coolant: (bool, bool),
+    /// Flood coolant (M8; the default build has no mist, M7).
+    coolant: bool,
+    /// The arc plane (G17/G18/G19).
+    plane: Plane,
     /// `$12` arc tolerance, mm.
     arc_tolerance: f64,
     pub bounds: Option<([f64; 3], [f64; 3])>,
@@ -61,7 +122,8 @@ impl MachineState {
             feed: None,
             spindle: Spindle::Off,
             power: 0.0,
-            coolant: (false, false),
+            coolant: false,
+            plane: Plane::Xy,
             arc_tolerance,
             bounds: None,
         }
@@ -125,8 +187,173 @@ impl MachineState {
         }
     }
 
+    /// The checks of GRBL 1.1's `gc_execute_line` (grbl/gcode.c), in its order, so a line with
+    /// two faults gets the firmware's code: while the words are read, an unsupported command
+    /// (error:20), a second axis command (24) or a second command of one modal group (21); then
+    /// the line number (27), a missing feed in inverse time (22), G43.1's axis (37), G10's
+    /// words (28, 29, 26) and G92's axes (26), the feed of a feed move (22), an arc's geometry
+    /// in its plane (32, 33, 34, 35), and words nothing used (36). Value words are checked by
+    /// the parser (2, 25), negative values here (4).
+    fn check(&self, b: &Block) -> Result<(), LineError> {
+        let mut groups = [false; 16];
+        let mut axis_command = None;
+        for g in b.g.iter() {
+            let (group, axis) = g_group(g).ok_or_else(|| {
+                Self::err(20, format!("G{} is not supported by GRBL", f64::from(g) / 10.0))
+            })?;
+            if axis {
+                if axis_command.is_some() {
+                    return Err(Self::err(24, "two commands in one block use the axis words"));
+                }
+                axis_command = Some(g);
+            }
+            if std::mem::replace(&mut groups[group as usize], true) {
+                return Err(Self::err(21, "two commands of one modal group"));
+            }
+        }
+        let mut m_groups = [false; 16];
+        for m in b.m.iter() {
+            let group = m_group(m).ok_or_else(|| {
+                Self::err(20, format!("M{} is not supported by GRBL", f64::from(m) / 10.0))
+            })?;
+            if std::mem::replace(&mut m_groups[group as usize], true) {
+                return Err(Self::err(21, "two commands of one modal group"));
+            }
+        }
+        if let Some(&letter) = b"FNPTS".iter().find(|&&l| b.get(l).is_some_and(|v| v < 0.0)) {
+            return Err(Self::err(4, format!("{} is negative", letter as char)));
+        }
+        if b.get(b'N').is_some_and(|n| n > MAX_LINE_NUMBER) {
+            return Err(Self::err(27, "line number over 9,999,999"));
+        }
+        let axes = b.has_axis();
+        let motion_code = b.g.iter().find(|&g| matches!(g, 0 | 10 | 20 | 30 | 382..=385));
+        let motion = motion_code.map_or(self.motion, |g| match g {
+            0 => Motion::Rapid,
+            20 => Motion::ArcCw,
+            30 => Motion::ArcCcw,
+            _ => Motion::Linear,
+        });
+        // A motion command: one named in the block, or axis words with no other axis command.
+        let moving = motion_code.is_some() || (axes && axis_command.is_none());
+        let inverse = b.g.contains(930) || (self.inverse_time && !b.g.contains(940));
+        let has_f = b.get(b'F').is_some();
+        if inverse && moving && motion != Motion::Rapid && !has_f {
+            return Err(Self::err(22, "inverse time (G93) needs an F word on every feed move"));
+        }
+        if b.g.contains(431) {
+            let only_z = b.get(b'Z').is_some() && b.get(b'X').is_none() && b.get(b'Y').is_none();
+            if !only_z {
+                return Err(Self::err(37, "G43.1 needs a Z word and no other axis"));
+            }
+        }
+        if b.g.contains(100) {
+            let (Some(l), Some(p)) = (b.get(b'L'), b.get(b'P')) else {
+                return Err(Self::err(28, "G10 needs L and P words"));
+            };
+            if l == 2.0 || l == 20.0 {
+                if p > 6.0 || p.fract() != 0.0 {
+                    return Err(Self::err(29, "G10: no such coordinate system (P0 to P6)"));
+                }
+            } else {
+                return Err(Self::err(20, "G10 takes L2 or L20 only"));
+            }
+            if !axes {
+                return Err(Self::err(26, "G10 needs axis words"));
+            }
+        }
+        if (b.g.contains(920)) && !axes {
+            return Err(Self::err(26, "G92 needs axis words"));
+        }
+        if moving && motion != Motion::Rapid {
+            let feed = if inverse { b.get(b'F') } else { b.get(b'F').or(self.feed) };
+            if feed.is_none_or(|f| f <= 0.0) {
+                return Err(Self::err(22, "feed rate undefined (no F word yet)"));
+            }
+        }
+        let arc = moving && matches!(motion, Motion::ArcCw | Motion::ArcCcw);
+        if arc {
+            self.check_arc(b)?;
+        }
+        // Words nothing on this line uses.
+        let uses_axes = moving || axis_command.is_some();
+        let used = |letter: u8| match letter {
+            b'F' | b'S' | b'T' | b'N' => true,
+            b'X' | b'Y' | b'Z' => uses_axes,
+            b'I' | b'J' | b'K' | b'R' => arc,
+            b'P' => b.g.contains(40) || b.g.contains(100),
+            b'L' => b.g.contains(100),
+            _ => false,
+        };
+        if let Some(&letter) = super::parse::WORDS
+            .iter()
+            .find(|&&l| b.get(l).is_some() && !used(l))
+        {
+            return Err(Self::err(36, format!("{} is not used by this line", letter as char)));
+        }
+        Ok(())
+    }
+
+    /// An arc's geometry, as GRBL checks it in its plane: axis words in the plane (32), then
+    /// for R an end point apart from the start (33) and within reach (34), for offsets one in
+    /// the plane (35) and an end point on the circle (33).
+    fn check_arc(&self, b: &Block) -> Result<(), LineError> {
+        let unit = if b.g.contains(200) || (self.inches && !b.g.contains(210)) {
+            25.4
+        } else {
+            1.0
+        };
+        let relative = b.g.contains(910) || (self.relative && !b.g.contains(900));
+        let ([a0, a1], [o0, o1]) = self.plane_after(b).axes();
+        let letters = [b'X', b'Y', b'Z'];
+        if b.get(letters[a0]).is_none() && b.get(letters[a1]).is_none() {
+            return Err(Self::err(32, "arc needs an axis word in its plane"));
+        }
+        let target = |i: usize| match b.get(letters[i]) {
+            Some(v) if relative => self.position[i] + v * unit,
+            Some(v) => v * unit,
+            None => self.position[i],
+        };
+        let (x, y) = (target(a0) - self.position[a0], target(a1) - self.position[a1]);
+        if let Some(r) = b.get(b'R') {
+            if x == 0.0 && y == 0.0 {
+                return Err(Self::err(33, "R arc to its own start point"));
+            }
+            if 4.0 * (r * unit).powi(2) - x * x - y * y < 0.0 {
+                return Err(Self::err(34, "arc radius too small for its end point"));
+            }
+            return Ok(());
+        }
+        let (i, j) = (b.get(o0), b.get(o1));
+        if i.is_none() && j.is_none() {
+            return Err(Self::err(35, "arc needs an offset (I, J, K) in its plane or R"));
+        }
+        let (i, j) = (i.unwrap_or(0.0) * unit, j.unwrap_or(0.0) * unit);
+        let radius = i.hypot(j);
+        let end = (x - i).hypot(y - j);
+        let delta = (radius - end).abs();
+        if delta > 0.005 && delta > 0.001 * radius {
+            return Err(Self::err(33, "arc end point is not on the arc"));
+        }
+        Ok(())
+    }
+
+    /// The plane after this block's G17/G18/G19.
+    fn plane_after(&self, b: &Block) -> Plane {
+        if b.g.contains(170) {
+            Plane::Xy
+        } else if b.g.contains(180) {
+            Plane::Zx
+        } else if b.g.contains(190) {
+            Plane::Yz
+        } else {
+            self.plane
+        }
+    }
+
     /// Applies one block, appending what it asks for to `out`.
     pub fn apply(&mut self, b: &Block, out: &mut Vec<Action>) -> Result<(), LineError> {
+        self.check(b)?;
         let unit = if b.g.contains(200) {
             self.inches = true;
             25.4
@@ -148,49 +375,18 @@ impl MachineState {
                 10 => self.motion = Motion::Linear,
                 20 => self.motion = Motion::ArcCw,
                 30 => self.motion = Motion::ArcCcw,
-                // Planes, units, offsets, cutter compensation off, path control, WCS, homing
-                // moves' modes, G91.1: accepted; they do not change timing here.
-                40
-                | 100
-                | 170
-                | 180
-                | 190
-                | 200
-                | 210
-                | 280
-                | 281
-                | 300
-                | 301
-                | 382..=385
-                | 400
-                | 430
-                | 431
-                | 490
-                | 530
-                | 540..=590
-                | 610
-                | 800
-                | 911
-                | 920
-                | 921 => {}
-                _ => {
-                    return Err(Self::err(
-                        20,
-                        format!("G{} is not supported by GRBL", f64::from(g) / 10.0),
-                    ));
-                }
+                170 => self.plane = Plane::Xy,
+                180 => self.plane = Plane::Zx,
+                190 => self.plane = Plane::Yz,
+                // Everything else `check` let through (planes, units, offsets, path control,
+                // coordinate systems, homing) does not change the timing here.
+                _ => {}
             }
         }
         if let Some(f) = b.get(b'F') {
-            if f < 0.0 {
-                return Err(Self::err(4, "negative feed"));
-            }
             self.feed = Some(if self.inverse_time { f } else { f * unit });
         }
         if let Some(s) = b.get(b'S') {
-            if s < 0.0 {
-                return Err(Self::err(4, "negative S"));
-            }
             self.power = s;
         }
         let mut sync = false;
@@ -206,32 +402,19 @@ impl MachineState {
                     sync |= next != self.spindle;
                     self.spindle = next;
                 }
-                70 | 80 | 90 => {
-                    let next = match m {
-                        70 => (true, self.coolant.1),
-                        80 => (self.coolant.0, true),
-                        _ => (false, false),
-                    };
+                80 | 90 => {
+                    let next = m == 80;
                     sync |= next != self.coolant;
                     self.coolant = next;
                 }
                 0 | 10 | 20 | 300 => end = true,
-                560 => {}
-                _ => {
-                    return Err(Self::err(
-                        20,
-                        format!("M{} is not supported by GRBL", f64::from(m) / 10.0),
-                    ));
-                }
+                _ => {}
             }
         }
         if b.g.contains(40) {
             let p = b
                 .get(b'P')
                 .ok_or_else(|| Self::err(28, "G4 needs a P word (seconds)"))?;
-            if p < 0.0 {
-                return Err(Self::err(4, "negative dwell"));
-            }
             out.push(Action::Sync { dwell_seconds: p });
             return Ok(());
         }
@@ -259,10 +442,6 @@ impl MachineState {
             }
         } else if non_modal_move {
             self.straight([0.0; 3], None, out);
-        } else if matches!(self.motion, Motion::ArcCw | Motion::ArcCcw)
-            && (b.get(b'I').is_some() || b.get(b'J').is_some() || b.get(b'R').is_some())
-        {
-            return Err(Self::err(26, "arc without axis words"));
         }
         if end {
             out.push(Action::Sync { dwell_seconds: 0.0 });
