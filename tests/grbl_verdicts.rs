@@ -41,5 +41,10 @@ fn every_line_gets_the_firmwares_verdict() {
         }
     }
     assert!(rows >= 72, "{rows} rows");
-    assert!(wrong.is_empty(), "{} of {rows} differ:\n{}", wrong.len(), wrong.join("\n"));
+    assert!(
+        wrong.is_empty(),
+        "{} of {rows} differ:\n{}",
+        wrong.len(),
+        wrong.join("\n")
+    );
 }

@@ -199,11 +199,17 @@ impl MachineState {
         let mut axis_command = None;
         for g in b.g.iter() {
             let (group, axis) = g_group(g).ok_or_else(|| {
-                Self::err(20, format!("G{} is not supported by GRBL", f64::from(g) / 10.0))
+                Self::err(
+                    20,
+                    format!("G{} is not supported by GRBL", f64::from(g) / 10.0),
+                )
             })?;
             if axis {
                 if axis_command.is_some() {
-                    return Err(Self::err(24, "two commands in one block use the axis words"));
+                    return Err(Self::err(
+                        24,
+                        "two commands in one block use the axis words",
+                    ));
                 }
                 axis_command = Some(g);
             }
@@ -214,20 +220,28 @@ impl MachineState {
         let mut m_groups = [false; 16];
         for m in b.m.iter() {
             let group = m_group(m).ok_or_else(|| {
-                Self::err(20, format!("M{} is not supported by GRBL", f64::from(m) / 10.0))
+                Self::err(
+                    20,
+                    format!("M{} is not supported by GRBL", f64::from(m) / 10.0),
+                )
             })?;
             if std::mem::replace(&mut m_groups[group as usize], true) {
                 return Err(Self::err(21, "two commands of one modal group"));
             }
         }
-        if let Some(&letter) = b"FNPTS".iter().find(|&&l| b.get(l).is_some_and(|v| v < 0.0)) {
+        if let Some(&letter) = b"FNPTS"
+            .iter()
+            .find(|&&l| b.get(l).is_some_and(|v| v < 0.0))
+        {
             return Err(Self::err(4, format!("{} is negative", letter as char)));
         }
         if b.get(b'N').is_some_and(|n| n > MAX_LINE_NUMBER) {
             return Err(Self::err(27, "line number over 9,999,999"));
         }
         let axes = b.has_axis();
-        let motion_code = b.g.iter().find(|&g| matches!(g, 0 | 10 | 20 | 30 | 382..=385));
+        let motion_code =
+            b.g.iter()
+                .find(|&g| matches!(g, 0 | 10 | 20 | 30 | 382..=385));
         let motion = motion_code.map_or(self.motion, |g| match g {
             0 => Motion::Rapid,
             20 => Motion::ArcCw,
@@ -239,7 +253,10 @@ impl MachineState {
         let inverse = b.g.contains(930) || (self.inverse_time && !b.g.contains(940));
         let has_f = b.get(b'F').is_some();
         if inverse && moving && motion != Motion::Rapid && !has_f {
-            return Err(Self::err(22, "inverse time (G93) needs an F word on every feed move"));
+            return Err(Self::err(
+                22,
+                "inverse time (G93) needs an F word on every feed move",
+            ));
         }
         if b.g.contains(431) {
             let only_z = b.get(b'Z').is_some() && b.get(b'X').is_none() && b.get(b'Y').is_none();
@@ -266,7 +283,11 @@ impl MachineState {
             return Err(Self::err(26, "G92 needs axis words"));
         }
         if moving && motion != Motion::Rapid {
-            let feed = if inverse { b.get(b'F') } else { b.get(b'F').or(self.feed) };
+            let feed = if inverse {
+                b.get(b'F')
+            } else {
+                b.get(b'F').or(self.feed)
+            };
             if feed.is_none_or(|f| f <= 0.0) {
                 return Err(Self::err(22, "feed rate undefined (no F word yet)"));
             }
@@ -289,7 +310,10 @@ impl MachineState {
             .iter()
             .find(|&&l| b.get(l).is_some() && !used(l))
         {
-            return Err(Self::err(36, format!("{} is not used by this line", letter as char)));
+            return Err(Self::err(
+                36,
+                format!("{} is not used by this line", letter as char),
+            ));
         }
         Ok(())
     }
@@ -314,7 +338,10 @@ impl MachineState {
             Some(v) => v * unit,
             None => self.position[i],
         };
-        let (x, y) = (target(a0) - self.position[a0], target(a1) - self.position[a1]);
+        let (x, y) = (
+            target(a0) - self.position[a0],
+            target(a1) - self.position[a1],
+        );
         if let Some(r) = b.get(b'R') {
             if x == 0.0 && y == 0.0 {
                 return Err(Self::err(33, "R arc to its own start point"));
@@ -326,7 +353,10 @@ impl MachineState {
         }
         let (i, j) = (b.get(o0), b.get(o1));
         if i.is_none() && j.is_none() {
-            return Err(Self::err(35, "arc needs an offset (I, J, K) in its plane or R"));
+            return Err(Self::err(
+                35,
+                "arc needs an offset (I, J, K) in its plane or R",
+            ));
         }
         let (i, j) = (i.unwrap_or(0.0) * unit, j.unwrap_or(0.0) * unit);
         let radius = i.hypot(j);
