@@ -617,12 +617,7 @@ fn a_photo_is_drawn_along_its_features() {
     )
     .unwrap();
     let d = &g.drawing;
-    let line: Vec<DVec2> = d
-        .curve
-        .sample(20 * d.curve.spans() + 1)
-        .into_iter()
-        .map(|p| d.source.to_source(p))
-        .collect();
+    let line = d.source_samples(20 * d.curve.spans() + 1);
     for eye in 0..2 {
         let inside: f64 = line
             .windows(2)

@@ -85,12 +85,7 @@ fn a_two_part_image_is_drawn_in_both_parts() {
     let path = png(dir.path(), "two.png", &image);
     let g = generate::generate(&Source::Image(path), &quick(150), |_| {}).unwrap();
     let d = &g.drawing;
-    let line: Vec<DVec2> = d
-        .curve
-        .sample(20 * d.curve.spans() + 1)
-        .into_iter()
-        .map(|p| d.source.to_source(p))
-        .collect();
+    let line = d.source_samples(20 * d.curve.spans() + 1);
     for (centre, r) in [
         (DVec2::new(100.0, 100.0), 60.0),
         (DVec2::new(300.0, 100.0), 45.0),
@@ -119,12 +114,7 @@ fn a_thin_bar_is_drawn_as_its_outline() {
     let path = png(dir.path(), "bar.png", &image);
     let g = generate::generate(&Source::Image(path), &quick(200), |_| {}).unwrap();
     let d = &g.drawing;
-    let line: Vec<DVec2> = d
-        .curve
-        .sample(40 * d.curve.spans() + 1)
-        .into_iter()
-        .map(|p| d.source.to_source(p))
-        .collect();
+    let line = d.source_samples(40 * d.curve.spans() + 1);
     // The line crosses the midline only near the bar's ends.
     let mid = 30.0;
     for w in line.windows(2) {

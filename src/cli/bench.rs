@@ -148,11 +148,11 @@ fn bench_generate(
         let g = generate::generate(&Source::Image(image.clone()), &params, |_| {})?;
         let secs = started.elapsed().as_secs_f64();
         times.push(secs);
-        let curve = &g.drawing.curve;
-        let line: Vec<DVec2> = curve
-            .sample(32 * curve.spans() + 1)
+        let line: Vec<DVec2> = g
+            .drawing
+            .source_samples(32 * g.drawing.curve.spans() + 1)
             .into_iter()
-            .map(|p| grader.to_frame(g.drawing.source.to_source(p)))
+            .map(|p| grader.to_frame(p))
             .collect();
         let d = grader.grade(&line);
         let failed = failures(&d, &tsp);

@@ -81,6 +81,11 @@ impl SourceFrame {
         p * self.scale + DVec2::from(self.offset)
     }
 
+    /// The inverse of [`SourceFrame::to_source`].
+    pub fn to_canvas(&self, p: DVec2) -> DVec2 {
+        (p - DVec2::from(self.offset)) / self.scale
+    }
+
     /// The mapping as a kurbo affine transform.
     pub fn affine(&self) -> kurbo::Affine {
         kurbo::Affine::new([
@@ -175,6 +180,15 @@ impl Drawing {
             source: SourceFrame::identity(canvas),
             provenance: Provenance::new(),
         }
+    }
+
+    /// `m` points evenly spaced in the curve's parameter, in source image pixels.
+    pub fn source_samples(&self, m: usize) -> Vec<DVec2> {
+        self.curve
+            .sample(m)
+            .into_iter()
+            .map(|p| self.source.to_source(p))
+            .collect()
     }
 
     pub fn to_json(&self) -> String {

@@ -62,11 +62,7 @@ pub fn render(drawing: &Drawing, options: &PreviewOptions) -> Pixmap {
     // Dense samples in source pixels: 24 per span keeps chords under a tenth of a pixel.
     let curve = &drawing.curve;
     let m = 24 * curve.spans() + 1;
-    let points: Vec<DVec2> = curve
-        .sample(m)
-        .into_iter()
-        .map(|p| drawing.source.to_source(p))
-        .collect();
+    let points = drawing.source_samples(m);
     let widths: Vec<f32> = (0..m)
         .map(|i| drawing.stroke_width_source_px(i as f64 / (m - 1) as f64) as f32)
         .collect();

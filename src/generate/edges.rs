@@ -5,7 +5,8 @@
 
 use super::field::Field;
 use super::imageops::{
-    components, dilate, distance_field, field_to_gray, from_gray, sobel, thin, to_gray,
+    canny_of_pre_blurred, canny_pre_blur, components, dilate, distance_field, field_to_gray,
+    from_gray, sobel, thin, to_gray,
 };
 use super::target::CANVAS;
 
@@ -15,7 +16,7 @@ pub enum Edge {
     None,
     /// An intensity step inside the subject (Canny).
     Interior,
-    /// A photo's dark line (eyes, mouths, stripes), the strokes an artist draws first.
+    /// A stroke's centre line (a dark outline, line art, a stripe, a letter) or a hole's rim.
     Line,
     /// The subject's outline.
     Contour,
@@ -120,11 +121,11 @@ pub fn edge_map(
             false
         })
         .collect();
-    let pre = gray.blur((settings.sigma * settings.sigma - 1.96).max(0.0).sqrt());
+    let pre = canny_pre_blur(gray, settings.sigma);
     let gradient = sobel(&pre.blur(1.4));
     // Thresholds on the Sobel magnitude of 0–255 values: low enough for a clip art's pale
     // patches; a photo's texture gives short, weak fragments the route leaves out.
-    let canny = from_gray(&imageproc::edges::canny(&field_to_gray(&pre), 8.0, 24.0));
+    let canny = canny_of_pre_blurred(&pre, 8.0, 24.0);
     // Strokes of ink that make up the subject are drawn along their centre lines.
     let (contour, ink_centres) = stroke_outline(opaque, &outline, n);
     let grown = dilate(mask, n, settings.reach);
@@ -135,35 +136,32 @@ pub fn edge_map(
         .map(|&c| f64::from(u8::from(c)))
         .collect();
     let mut stroke_ink = vec![false; n * n];
-    {
-        let strokes = settings.strokes;
-        let to_outline = distance_field(&contour, n);
-        let (dark, dark_depth) = top_hat(gray, strokes, true);
-        let dark_centre = thin(&dark, n);
-        let to_dark = distance_field(&dark_centre, n);
-        let (light, light_depth) = top_hat(gray, strokes, false);
-        let light_centre = thin(&light, n);
-        let to_light = distance_field(&light_centre, n);
-        // Ink is dark, but where light strokes are the larger part (white letters on a dark
-        // sign, whose thin dark gaps are only paper between them) they are the figure.
-        let length = |c: &[bool]| (0..n * n).filter(|&i| c[i] && mask[i]).count();
-        let light_figure =
-            length(&light_centre) as f64 > LIGHT_FIGURE * length(&dark_centre) as f64;
-        for i in 0..n * n {
-            let away = to_outline.data[i] >= STROKE_NEAR_OUTLINE && !ink_centres[i];
-            let dark_kept = !light_figure || to_light.data[i] >= LIGHT_NEAR_DARK;
-            let light_kept = light_figure || to_dark.data[i] >= LIGHT_NEAR_DARK;
-            if dark_centre[i] && away && dark_kept {
-                lines[i] = true;
-                depth[i] = dark_depth[i];
-            } else if light_centre[i] && away && light_kept {
-                lines[i] = true;
-                depth[i] = light_depth[i];
-            }
-            stroke_ink[i] = (dark[i] && dark_kept) || (light[i] && light_kept);
+    let strokes = settings.strokes;
+    let to_outline = distance_field(&contour, n);
+    let (dark, dark_depth) = top_hat(gray, strokes, true);
+    let dark_centre = thin(&dark, n);
+    let to_dark = distance_field(&dark_centre, n);
+    let (light, light_depth) = top_hat(gray, strokes, false);
+    let light_centre = thin(&light, n);
+    let to_light = distance_field(&light_centre, n);
+    // Ink is dark, but where light strokes are the larger part (white letters on a dark
+    // sign, whose thin dark gaps are only paper between them) they are the figure.
+    let length = |c: &[bool]| (0..n * n).filter(|&i| c[i] && mask[i]).count();
+    let light_figure = length(&light_centre) as f64 > LIGHT_FIGURE * length(&dark_centre) as f64;
+    for i in 0..n * n {
+        let away = to_outline.data[i] >= STROKE_NEAR_OUTLINE && !ink_centres[i];
+        let dark_kept = !light_figure || to_light.data[i] >= LIGHT_NEAR_DARK;
+        let light_kept = light_figure || to_dark.data[i] >= LIGHT_NEAR_DARK;
+        if dark_centre[i] && away && dark_kept {
+            lines[i] = true;
+            depth[i] = dark_depth[i];
+        } else if light_centre[i] && away && light_kept {
+            lines[i] = true;
+            depth[i] = light_depth[i];
         }
-        stroke_ink = dilate(&stroke_ink, n, STEP_NEAR_STROKE);
+        stroke_ink[i] = (dark[i] && dark_kept) || (light[i] && light_kept);
     }
+    let stroke_ink = dilate(&stroke_ink, n, STEP_NEAR_STROKE);
     let interior: Vec<bool> = (0..n * n)
         .map(|i| {
             let step = canny[i] && !stroke_ink[i];
@@ -175,6 +173,8 @@ pub fn edge_map(
         .filter(|&i| labels[i] > 0 && near_contour[i])
         .map(|i| labels[i])
         .collect();
+    // Sobel of a unit step blurred by σ: 8 · 255 / (σ √(2π)) per unit of luminance.
+    let unit_step = 8.0 * 255.0 / (settings.sigma * (2.0 * std::f64::consts::PI).sqrt());
     let mut kinds = vec![Edge::None; n * n];
     let mut strength = vec![0.0f32; n * n];
     for i in 0..n * n {
@@ -191,9 +191,7 @@ pub fn edge_map(
                 strength[i] = depth[i].min(1.0) as f32;
             } else {
                 kinds[i] = Edge::Interior;
-                // Sobel of a unit step blurred by σ: 8 · 255 / (σ √(2π)) per unit of luminance.
-                let unit = 8.0 * 255.0 / (settings.sigma * (2.0 * std::f64::consts::PI).sqrt());
-                strength[i] = (gradient[i] / unit).min(1.0) as f32;
+                strength[i] = (gradient[i] / unit_step).min(1.0) as f32;
             }
         }
     }
@@ -211,8 +209,9 @@ const HAIRLINE_RADIUS: u8 = 3;
 
 /// The outline to draw and the line-art strokes' centre lines: strokes of ink — the thin parts
 /// of line-art parts, and hairlines anywhere — are drawn once along their centre lines, not
-/// around both sides, so the outline loses them (a hairline's centre line joins it). `mask` is the subject's own pixels (a hand
-/// drawn in outline is all strokes, though its filled silhouette is not).
+/// around both sides, so the outline loses them (a hairline's centre line joins it). `mask` is
+/// the subject's own pixels (a hand drawn in outline is all strokes, though its filled
+/// silhouette is not).
 fn stroke_outline(mask: &[bool], outline: &[bool], n: usize) -> (Vec<bool>, Vec<bool>) {
     let opened = |r: u8| {
         from_gray(&imageproc::morphology::open(

@@ -62,12 +62,21 @@ pub fn field_to_gray(f: &Field) -> GrayImage {
 }
 
 /// Canny edges of a luminance field at scale `sigma`, thresholds on the Sobel magnitude of
-/// 0–255 values. imageproc's Canny blurs by σ = 1.4 itself; the field is pre-blurred by the
-/// rest, √(σ² − 1.4²).
+/// 0–255 values.
 pub fn canny(gray: &Field, sigma: f64, low: f32, high: f32) -> Vec<bool> {
-    let pre = gray.blur((sigma * sigma - 1.96).max(0.0).sqrt());
+    canny_of_pre_blurred(&canny_pre_blur(gray, sigma), low, high)
+}
+
+/// The field to give imageproc's Canny for an effective scale `sigma`: Canny blurs by
+/// σ = 1.4 itself, so the field is pre-blurred by the rest, √(σ² − 1.4²).
+pub fn canny_pre_blur(gray: &Field, sigma: f64) -> Field {
+    gray.blur((sigma * sigma - 1.96).max(0.0).sqrt())
+}
+
+/// Canny edges of a field already pre-blurred by [`canny_pre_blur`].
+pub fn canny_of_pre_blurred(pre: &Field, low: f32, high: f32) -> Vec<bool> {
     from_gray(&imageproc::edges::canny(
-        &field_to_gray(&pre),
+        &field_to_gray(pre),
         low,
         high.max(low),
     ))

@@ -187,6 +187,8 @@ pub const ROUTE_STEPS: usize = 400;
 /// Optimization steps after a tour initialization (the paper's schedule, calibrated in
 /// BENCHMARKS.md).
 pub const TOUR_STEPS: usize = 1500;
+/// Length (canvas px) of the straight horizontal lead-in and lead-out of `--horizontal-ends`.
+pub const HORIZONTAL_LEAD: f64 = 12.0;
 /// Control points of a route's initial curve are this far apart (canvas px).
 pub const ROUTE_SPACING: f64 = 5.0;
 
@@ -309,13 +311,12 @@ pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs,
             "no edge fragment to draw at this --detail".into(),
         ));
     }
-    let to_canvas = |p: DVec2| (p - DVec2::from(target.frame.offset)) / target.frame.scale;
-    let lead = 12.0;
+    let lead = HORIZONTAL_LEAD;
     let route_ends = match ends {
         Ends::Free => route::RouteEnds::Free,
         Ends::Fixed { start, end } => route::RouteEnds::Fixed {
-            start: to_canvas(start),
-            end: to_canvas(end),
+            start: target.frame.to_canvas(start),
+            end: target.frame.to_canvas(end),
         },
         Ends::Horizontal => {
             let (lo, hi) = horizontal_span(target);
@@ -328,8 +329,7 @@ pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs,
     };
     let line = route::plan(target, &fragments, &chosen, route_ends);
     target.keep_edges(chosen.iter().map(|&i| &fragments[i]));
-    let points = quality::resample(&line, ROUTE_SPACING);
-    let mut points = points;
+    let mut points = quality::resample(&line, ROUTE_SPACING);
     if let Some(&last) = line.last()
         && points.last().is_none_or(|p| p.distance(last) > 1e-9)
     {
@@ -377,22 +377,21 @@ pub fn initial_curve(
     let n = target.canvas.width as usize;
     let density = target.stipple_density();
     let mut pts = stipple::stipple(&density, n, n, points, stipple::LLOYD_ITERATIONS, rng);
-    let to_canvas = |p: DVec2| (p - DVec2::from(target.frame.offset)) / target.frame.scale;
     let curve = match ends {
         Ends::Free => {
             let order = tour::open_path(&pts);
             Urbs::new(order.iter().map(|&i| pts[i]).collect())?
         }
         Ends::Fixed { start, end } => {
-            pts.push(to_canvas(start));
-            pts.push(to_canvas(end));
+            pts.push(target.frame.to_canvas(start));
+            pts.push(target.frame.to_canvas(end));
             let order = tour::path_between(&pts, pts.len() - 2, pts.len() - 1);
             Urbs::clamped(order.iter().map(|&i| pts[i]).collect())?
         }
         Ends::Horizontal => {
             let (lo, hi) = crate::curve::bounds_of(&pts);
             let mid = 0.5 * (lo.y + hi.y);
-            let lead = 12.0;
+            let lead = HORIZONTAL_LEAD;
             let start = DVec2::new(lo.x - 2.0 * lead, mid);
             let end = DVec2::new(hi.x + 2.0 * lead, mid);
             // The tour runs from the inner ends of the lead-in to the lead-out.

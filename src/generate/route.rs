@@ -225,29 +225,13 @@ impl Planner<'_> {
         }
     }
 
+    /// Where a visit leaves and which way: where its reverse enters, heading the other way (a
+    /// loop leaves where it was entered, heading as it arrived there).
     fn exit(&self, v: &Visit) -> Port {
-        let pts = self.points(v);
-        let n = pts.len();
-        let k = TANGENT_SPAN.min(n - 1);
-        if self.closed(v) {
-            // A loop leaves where it was entered, heading as it arrived there.
-            let m = n - 1;
-            let (p, ahead, behind) = (v.port, (v.port + k) % m, (v.port + m - k) % m);
-            let prev = if v.forward { behind } else { ahead };
-            Port {
-                at: pts[p],
-                heading: Self::direction(pts, prev, p),
-            }
-        } else if v.forward {
-            Port {
-                at: pts[n - 1],
-                heading: Self::direction(pts, n - 1 - k, n - 1),
-            }
-        } else {
-            Port {
-                at: pts[0],
-                heading: Self::direction(pts, k, 0),
-            }
+        let back = self.entry(&self.reversed(v));
+        Port {
+            at: back.at,
+            heading: -back.heading,
         }
     }
 
