@@ -448,3 +448,28 @@ fn show_mask_draws_the_subjects_outline_in_the_preview() {
         blue(&plain)
     );
 }
+
+#[test]
+fn estimate_json_names_the_firmware_model_and_its_settings() {
+    let o = sld(&[
+        "estimate",
+        "fixtures/grbl-timing/circle_360.nc",
+        "--machine",
+        "generic-grbl-laser",
+        "--grbl-settings",
+        "fixtures/grbl-timing/dump_laser_lock.txt",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["total_seconds"].as_f64().unwrap() > 4.0);
+    let m = &v["firmware_model"];
+    assert!(m["firmware"].as_str().unwrap().contains("GRBL 1.1h"), "{m}");
+    // The dump's values, not the profile's: $110 = 6000, $120 = 500, $1 = 255.
+    assert_eq!(m["max_rate_mm_min"][0].as_f64(), Some(6000.0));
+    assert_eq!(m["acceleration_mm_s2"][1].as_f64(), Some(500.0));
+    assert_eq!(m["steps_per_mm"][2].as_f64(), Some(250.0));
+    assert_eq!(m["stepper_idle_lock_ms"].as_u64(), Some(255));
+    assert_eq!(m["planner_blocks"].as_u64(), Some(15));
+    assert_eq!(v["stepper_lock_seconds"].as_f64(), Some(0.0));
+}

@@ -1,13 +1,35 @@
-//! The G-code parser and GRBL's planner: closed-form timings, so the estimator is right by
-//! construction, and a parser that never panics.
+//! The G-code parser and GRBL's motion model against closed-form timings: the ideal trapezoids
+//! of the planner, which the firmware's step timing (whole steps, whole timer cycles) stretches
+//! by at most [`STEP_TIMING`], plus its `$1` hold before each sync; and a parser that never
+//! panics.
 
 use std::path::Path;
 
 use proptest::prelude::*;
 use sld::estimate::estimate;
 use sld::gcode::parse::{Line, parse_line, parse_program};
-use sld::gcode::planner::block_time;
 use sld::machine::{Axes, GrblSettings};
+
+/// How much longer than the ideal trapezoid the firmware's steps take: each step lasts a whole
+/// number of timer cycles, rounded up, plus the one cycle of the timer's reload.
+const STEP_TIMING: f64 = 0.002;
+
+/// GRBL's `$1` default: the steppers are held 25 ms each time motion runs dry before a sync.
+const IDLE_LOCK: f64 = 0.025;
+
+/// Time of a block from entry to exit speed (squared) under acceleration `a`: the ideal
+/// trapezoid (or triangle).
+fn block_time(length: f64, entry_sqr: f64, exit_sqr: f64, nominal: f64, a: f64) -> f64 {
+    let (v0, v1) = (entry_sqr.sqrt(), exit_sqr.sqrt());
+    let accel_d = (nominal * nominal - entry_sqr) / (2.0 * a);
+    let decel_d = (nominal * nominal - exit_sqr) / (2.0 * a);
+    if accel_d + decel_d <= length {
+        (nominal - v0) / a + (nominal - v1) / a + (length - accel_d - decel_d) / nominal
+    } else {
+        let peak = ((2.0 * a * length + entry_sqr + exit_sqr) / 2.0).sqrt();
+        (2.0 * peak - v0 - v1) / a
+    }
+}
 
 /// 600 mm/min feeds are allowed, 10 mm/s² on every axis, GRBL's $11 and $12 defaults.
 fn settings() -> GrblSettings {
@@ -29,6 +51,12 @@ fn settings() -> GrblSettings {
         spindle_min: 0.0,
         laser_mode: true,
         rx_buffer_bytes: 128,
+        steps_per_mm: Axes {
+            x: 250.0,
+            y: 250.0,
+            z: 250.0,
+        },
+        stepper_idle_lock_ms: 25,
     }
 }
 
@@ -36,22 +64,26 @@ fn close(a: f64, b: f64, rel: f64) -> bool {
     (a - b).abs() <= rel * b.abs().max(1e-9)
 }
 
+/// The firmware's time for an ideal `t`: never shorter, at most [`STEP_TIMING`] longer.
+fn stepped(actual: f64, ideal: f64) -> bool {
+    actual >= ideal - 1e-9 && actual <= ideal * (1.0 + STEP_TIMING)
+}
+
 #[test]
 fn single_move_with_and_without_cruise() {
     // 100 mm at 10 mm/s, 10 mm/s²: 1 s up (5 mm), 9 s cruise (90 mm), 1 s down.
     let e = estimate("M4 S1000\nG1 X100 F600\n", &settings(), None).unwrap();
-    assert!(close(e.total_seconds, 11.0, 1e-9), "{}", e.total_seconds);
+    assert!(stepped(e.total_seconds, 11.0), "{}", e.total_seconds);
     assert!(close(e.cut_length_mm, 100.0, 1e-12));
-    assert!(close(e.laser_on_seconds, 11.0, 1e-9));
+    assert!(close(e.laser_on_seconds, e.total_seconds, 1e-9));
     // 2 mm: a triangle peaking at √(a·L) = √20 mm/s.
     let e = estimate("G1 X2 F600\n", &settings(), None).unwrap();
-    assert!(close(e.total_seconds, 2.0 * 20f64.sqrt() / 10.0, 1e-9));
+    assert!(stepped(e.total_seconds, 2.0 * 20f64.sqrt() / 10.0));
     // G0 runs at the axes' maximum rate: 100 mm/s would need 1,000 mm to reach, so a triangle.
     let e = estimate("G0 X100\n", &settings(), None).unwrap();
-    assert!(close(
+    assert!(stepped(
         e.total_seconds,
-        2.0 * (10.0f64 * 100.0).sqrt() / 10.0,
-        1e-9
+        2.0 * (10.0f64 * 100.0).sqrt() / 10.0
     ));
     assert!(close(e.travel_seconds, e.total_seconds, 1e-12));
     // A diagonal is limited by each axis: at 45° each axis carries 1/√2 of the acceleration.
@@ -59,10 +91,9 @@ fn single_move_with_and_without_cruise() {
     s.acceleration_mm_s2.y = 5.0;
     let e = estimate("G1 X30 Y40 F600\n", &s, None).unwrap();
     let a = (10.0f64 / 0.6).min(5.0 / 0.8);
-    assert!(close(
+    assert!(stepped(
         e.total_seconds,
-        block_time(50.0, 0.0, 0.0, 10.0, a),
-        1e-9
+        block_time(50.0, 0.0, 0.0, 10.0, a)
     ));
 }
 
@@ -76,20 +107,19 @@ fn square_corners_take_the_junction_deviation_speed() {
     let side = |v0: f64, v1: f64| block_time(10.0, v0, v1, 10.0, 10.0);
     let expected = side(0.0, vj2) + 2.0 * side(vj2, vj2) + side(vj2, 0.0);
     assert!(
-        close(e.total_seconds, expected, 1e-9),
+        stepped(e.total_seconds, expected),
         "{} vs {expected}",
         e.total_seconds
     );
     assert_eq!(e.moves, 4);
     // A reversal stops; a straight continuation does not slow down.
     let back = estimate("G1 X10 F600\nX0\n", &settings(), None).unwrap();
-    assert!(close(
+    assert!(stepped(
         back.total_seconds,
-        2.0 * block_time(10.0, 0.0, 0.0, 10.0, 10.0),
-        1e-9
+        2.0 * block_time(10.0, 0.0, 0.0, 10.0, 10.0)
     ));
     let on = estimate("G1 X50 F600\nX100\n", &settings(), None).unwrap();
-    assert!(close(on.total_seconds, 11.0, 1e-9));
+    assert!(stepped(on.total_seconds, 11.0));
 }
 
 #[test]
@@ -148,13 +178,17 @@ fn arcs_are_cut_into_chords_like_grbl() {
 fn spindle_changes_and_dwells_stop_the_machine() {
     let flowing = estimate("M4 S500\nG1 X50 F600\nX100\nM5\n", &settings(), None).unwrap();
     let stopped = estimate("M4 S500\nG1 X50 F600\nM3\nX100\nM5\n", &settings(), None).unwrap();
-    assert!(close(flowing.total_seconds, 11.0, 1e-9));
+    assert!(stepped(flowing.total_seconds, 11.0));
+    // The M3 waits for the first move to stop and for the steppers' hold; the final M5's hold
+    // comes after the last step and is not part of the job.
+    let moving = 2.0 * block_time(50.0, 0.0, 0.0, 10.0, 10.0);
+    assert!(stepped(stopped.total_seconds - IDLE_LOCK, moving));
+    assert!(close(stopped.stepper_lock_seconds, IDLE_LOCK, 1e-9));
     assert!(close(
-        stopped.total_seconds,
-        2.0 * block_time(50.0, 0.0, 0.0, 10.0, 10.0),
+        stopped.laser_on_seconds,
+        stopped.total_seconds - IDLE_LOCK,
         1e-9
     ));
-    assert!(close(stopped.laser_on_seconds, stopped.total_seconds, 1e-9));
     let dwell = estimate("G1 X50 F600\nG4 P2.5\nX100\n", &settings(), None).unwrap();
     assert!(close(
         dwell.total_seconds,
@@ -162,6 +196,22 @@ fn spindle_changes_and_dwells_stop_the_machine() {
         1e-9
     ));
     assert!(close(dwell.dwell_seconds, 2.5, 1e-12));
+    // With `$1=255` the steppers stay enabled and a sync costs nothing more than the stop.
+    let mut unlocked = settings();
+    unlocked.stepper_idle_lock_ms = 255;
+    let e = estimate("M4 S500\nG1 X50 F600\nM3\nX100\nM5\n", &unlocked, None).unwrap();
+    assert!(close(
+        e.total_seconds,
+        stopped.total_seconds - IDLE_LOCK,
+        1e-9
+    ));
+    // GRBL dwells in whole 50 ms steps, rounding up.
+    let odd = estimate("G4 P0.12\n", &settings(), None).unwrap();
+    assert!(
+        close(odd.dwell_seconds, 0.15, 1e-9),
+        "{}",
+        odd.dwell_seconds
+    );
     // The laser is on only for feed moves with M3/M4 and S > 0.
     let e = estimate(
         "M4 S0\nG1 X10 F600\nS800\nX20\nG0 X0\nM5\n",
@@ -183,7 +233,11 @@ fn units_and_distance_modes() {
     assert!(close(rel.bounds_mm.unwrap()[1][0], 30.0, 1e-12));
     let inverse = estimate("G93 G1 X10 F6\n", &settings(), None).unwrap();
     // Inverse time: the move takes 1/6 min = 10 s at a constant 1 mm/s, plus 0.1 s of ramps.
-    assert!(close(inverse.total_seconds, 10.1, 1e-9));
+    assert!(
+        stepped(inverse.total_seconds, 10.1),
+        "{}",
+        inverse.total_seconds
+    );
 }
 
 #[test]
@@ -280,7 +334,7 @@ fn a_machines_terminal_capture_is_read() {
     // With 10 mm/s² a 100 mm move at 600 mm/min (10 mm/s) accelerates for 1 s each end:
     // 5 mm + 5 mm, 90 mm at cruise (9 s), 11 s in all.
     let e = estimate("G21 G90\nG1 X100 F600\n", &s, None).unwrap();
-    assert!((e.total_seconds - 11.0).abs() < 1e-9, "{}", e.total_seconds);
+    assert!(stepped(e.total_seconds, 11.0), "{}", e.total_seconds);
 }
 
 proptest! {

@@ -528,6 +528,7 @@ impl MachineState {
             target[2] - self.position[2],
         ];
         out.push(Action::Move(super::planner::Move {
+            target,
             delta,
             feed,
             laser_on: feed.is_some() && self.laser_on(),

@@ -1,57 +1,86 @@
-//! GRBL 1.1's motion planner as its source describes it (planner.c), for time estimates and the
-//! simulator: per-axis rate and acceleration limits, junction speeds from the junction
-//! deviation, trapezoids planned by a backward and a forward pass over the blocks GRBL really
-//! holds (15), and a serial link that can starve it.
+//! GRBL 1.1h's motion planner (planner.c), line for line where it shapes time: targets rounded
+//! to whole steps, per-axis rate and acceleration limits, junction speeds from the junction
+//! deviation, and the reverse and forward passes that replan only the blocks after the
+//! `planned` pointer. It works in GRBL's own units (mm/min, mm/min²) and single precision, so
+//! its speeds are the firmware's to the last bit that matters.
+//!
+//! The block at the front is the one the step segment buffer is cutting into segments
+//! ([`super::stepper`]); it leaves the planner when its last segment is prepped, not when it has
+//! run, so the planner's 15 blocks are a look-ahead beyond the segment buffer.
 
 use std::collections::VecDeque;
 
-/// Blocks GRBL's planner holds (BLOCK_BUFFER_SIZE 16, one slot kept free).
-pub const PLANNER_BLOCKS: usize = 15;
-/// GRBL's MINIMUM_JUNCTION_SPEED (mm/min), zero by default.
-const MIN_JUNCTION_SPEED: f64 = 0.0;
+use crate::machine::GrblSettings;
 
-/// Moves shorter than this (mm) are not planned.
-const MIN_MOVE_MM: f64 = 1e-6;
+/// GRBL's BLOCK_BUFFER_SIZE; one slot stays free, so the planner holds 15 blocks.
+const BLOCK_BUFFER_SIZE: usize = 16;
+/// Blocks the planner holds.
+pub const PLANNER_BLOCKS: usize = BLOCK_BUFFER_SIZE - 1;
+/// MINIMUM_JUNCTION_SPEED (mm/min), zero by default.
+const MINIMUM_JUNCTION_SPEED: f32 = 0.0;
+/// MINIMUM_FEED_RATE (mm/min).
+const MINIMUM_FEED_RATE: f32 = 1.0;
+/// SOME_LARGE_VALUE: the junction speed of a straight continuation.
+const SOME_LARGE_VALUE: f32 = 1.0e38;
 
-fn move_length(m: &Move) -> f64 {
-    let d = m.delta;
-    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
-}
-
-/// The machine limits the planner obeys (mm/s and mm/s²).
+/// The settings the planner and the stepper read, in GRBL's units.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
-    pub max_rate: [f64; 3],
-    pub acceleration: [f64; 3],
-    pub junction_deviation: f64,
+    /// `$100–$102`.
+    pub steps_per_mm: [f32; 3],
+    /// `$110–$112`, mm/min.
+    pub max_rate: [f32; 3],
+    /// `$120–$122` converted to mm/min² as GRBL stores them.
+    pub acceleration: [f32; 3],
+    /// `$11`, mm.
+    pub junction_deviation: f32,
 }
 
 impl Limits {
-    /// From GRBL settings: `$110–$112` (mm/min), `$120–$122` (mm/s²), `$11` (mm).
-    pub fn from_grbl(g: &crate::machine::GrblSettings) -> Self {
-        let r = g.max_rate_mm_min;
-        let a = g.acceleration_mm_s2;
+    pub fn from_grbl(g: &GrblSettings) -> Self {
+        let axes = |a: &crate::machine::Axes| [a.x as f32, a.y as f32, a.z as f32];
+        let accel = axes(&g.acceleration_mm_s2).map(|a| a * 60.0 * 60.0);
         Limits {
-            max_rate: [r.x / 60.0, r.y / 60.0, r.z / 60.0],
-            acceleration: [a.x, a.y, a.z],
-            junction_deviation: g.junction_deviation_mm,
+            steps_per_mm: axes(&g.steps_per_mm),
+            max_rate: axes(&g.max_rate_mm_min),
+            acceleration: accel,
+            junction_deviation: g.junction_deviation_mm as f32,
         }
     }
+}
 
-    /// GRBL's `limit_value_by_axis_maximum`: the largest value along `unit` that keeps every
-    /// axis within its own maximum.
-    fn along(max: &[f64; 3], unit: &[f64; 3]) -> f64 {
-        (0..3)
-            .filter(|&i| unit[i].abs() > 1e-12)
-            .map(|i| max[i] / unit[i].abs())
-            .fold(f64::INFINITY, f64::min)
+/// GRBL's `limit_value_by_axis_maximum`: the largest value along `unit` that keeps every axis
+/// within its own maximum.
+fn limit_by_axis_maximum(max: &[f32; 3], unit: &[f32; 3]) -> f32 {
+    let mut limit = SOME_LARGE_VALUE;
+    for i in 0..3 {
+        if unit[i] != 0.0 {
+            limit = limit.min((max[i] / unit[i]).abs());
+        }
     }
+    limit
+}
+
+/// A coordinate in whole steps, rounded as GRBL's `lround` on single-precision floats.
+fn to_step(mm: f64, steps_per_mm: f32) -> i32 {
+    (mm as f32 * steps_per_mm).round() as i32
+}
+
+/// GRBL's `convert_delta_vector_to_unit_vector`: scales `v` to unit length (by the reciprocal,
+/// as GRBL does) and returns its length.
+fn unit_vector(v: &mut [f32; 3]) -> f32 {
+    let magnitude = ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) as f64).sqrt() as f32;
+    let inv = (1.0 / f64::from(magnitude)) as f32;
+    v.iter_mut().for_each(|x| *x *= inv);
+    magnitude
 }
 
 /// A straight move handed to the planner.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Move {
-    /// Displacement in mm.
+    /// Where the move ends, mm.
+    pub target: [f64; 3],
+    /// Displacement from the previous target, mm.
     pub delta: [f64; 3],
     /// Programmed feed in mm/s; `None` for a rapid (G0) at the axes' maximum rates.
     pub feed: Option<f64>,
@@ -59,200 +88,237 @@ pub struct Move {
     pub laser_on: bool,
 }
 
-#[derive(Debug, Clone, Copy)]
-struct Block {
-    millimeters: f64,
-    acceleration: f64,
-    nominal_speed: f64,
-    max_entry_speed_sqr: f64,
-    entry_speed_sqr: f64,
-    laser_on: bool,
-    rapid: bool,
-}
-
-/// Time of a block from entry to exit speed (squared) under acceleration `a`.
-pub fn block_time(length: f64, entry_sqr: f64, exit_sqr: f64, nominal: f64, a: f64) -> f64 {
-    let (v0, v1) = (entry_sqr.max(0.0).sqrt(), exit_sqr.max(0.0).sqrt());
-    let nominal_sqr = nominal * nominal;
-    let accel_d = (nominal_sqr - entry_sqr) / (2.0 * a);
-    let decel_d = (nominal_sqr - exit_sqr) / (2.0 * a);
-    if accel_d + decel_d <= length {
-        (nominal - v0) / a + (nominal - v1) / a + (length - accel_d - decel_d) / nominal
-    } else {
-        let peak = ((2.0 * a * length + entry_sqr + exit_sqr) / 2.0)
-            .max(0.0)
-            .sqrt();
-        ((peak - v0) + (peak - v1)).max(0.0) / a
+impl Move {
+    /// Whether GRBL plans nothing for this move: it ends on the step it starts on
+    /// (`plan_buffer_line` returns PLAN_EMPTY_BLOCK).
+    pub fn is_empty_in(&self, limits: &Limits) -> bool {
+        (0..3).all(|i| {
+            let spm = limits.steps_per_mm[i];
+            to_step(self.target[i], spm) == to_step(self.target[i] - self.delta[i], spm)
+        })
     }
 }
 
-/// What executed: totals the estimator reports.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Totals {
-    pub seconds: f64,
-    pub cutting_seconds: f64,
-    pub travel_seconds: f64,
-    pub laser_on_seconds: f64,
-    pub cut_length: f64,
-    pub travel_length: f64,
-    pub moves: usize,
-    /// Time spent waiting for the serial link with an empty planner.
-    pub starved_seconds: f64,
-    pub dwell_seconds: f64,
+/// One planner block (plan_block_t), with what the estimator and the simulator keep beside it.
+#[derive(Debug, Clone, Copy)]
+pub struct Block {
+    /// Bresenham step count of the dominant axis.
+    pub step_event_count: u32,
+    /// Distance left to prep, mm (the stepper shortens it as it cuts segments).
+    pub millimeters: f32,
+    /// mm/min².
+    pub acceleration: f32,
+    pub entry_speed_sqr: f32,
+    pub max_entry_speed_sqr: f32,
+    /// mm/min.
+    pub nominal_speed: f32,
+    pub rapid: bool,
+    pub laser_on: bool,
+    /// The caller's tag (the estimator's line number).
+    pub tag: usize,
+    /// Where the block starts and ends, mm, and its full length.
+    pub start: [f64; 3],
+    pub end: [f64; 3],
+    pub length: f32,
 }
 
-/// The planner's buffer, executed as GRBL would: the head block runs with the exit speed the
-/// current plan gives it, and the plan only sees the blocks already received.
+/// The planner's ring of blocks: the front is GRBL's `block_buffer_tail`.
 pub struct Planner {
     limits: Limits,
-    buffer: VecDeque<Block>,
-    previous_unit: Option<[f64; 3]>,
-    previous_nominal: f64,
-    pub totals: Totals,
+    blocks: VecDeque<Block>,
+    /// `block_buffer_planned` as an offset from the tail.
+    planned: usize,
+    /// Where the last planned block ends, in steps (`pl.position`).
+    position: [i32; 3],
+    previous_unit: [f32; 3],
+    previous_nominal_speed: f32,
 }
 
 impl Planner {
     pub fn new(limits: Limits) -> Self {
         Planner {
             limits,
-            buffer: VecDeque::with_capacity(PLANNER_BLOCKS + 1),
-            previous_unit: None,
-            previous_nominal: 0.0,
-            totals: Totals::default(),
+            blocks: VecDeque::with_capacity(BLOCK_BUFFER_SIZE),
+            planned: 0,
+            position: [0; 3],
+            previous_unit: [0.0; 3],
+            previous_nominal_speed: 0.0,
         }
+    }
+
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Starts planning from `position` (mm), as GRBL's `plan_sync_position` does after a reset.
+    pub fn sync_position(&mut self, position: [f64; 3]) {
+        self.position = self.to_steps(position);
+    }
+
+    fn to_steps(&self, p: [f64; 3]) -> [i32; 3] {
+        [0, 1, 2].map(|i| to_step(p[i], self.limits.steps_per_mm[i]))
     }
 
     pub fn is_full(&self) -> bool {
-        self.buffer.len() >= PLANNER_BLOCKS
+        self.blocks.len() >= PLANNER_BLOCKS
     }
 
     pub fn is_empty(&self) -> bool {
-        self.buffer.is_empty()
+        self.blocks.is_empty()
     }
 
-    /// Blocks waiting in the buffer.
     pub fn len(&self) -> usize {
-        self.buffer.len()
+        self.blocks.len()
     }
 
-    /// Whether GRBL's planner would drop a move this short (it plans no zero-length block).
-    pub fn is_negligible(m: &Move) -> bool {
-        move_length(m) < MIN_MOVE_MM
+    /// The block the stepper preps (`plan_get_current_block`).
+    pub fn current(&mut self) -> Option<&mut Block> {
+        self.blocks.front_mut()
     }
 
-    /// Adds a move (GRBL's `plan_buffer_line`) and replans. Returns whether it was queued:
-    /// zero-length moves are dropped (see [`Planner::is_negligible`]).
-    pub fn push(&mut self, m: Move) -> bool {
-        let length = move_length(&m);
-        if length < MIN_MOVE_MM {
-            return false;
+    /// The current block's exit speed squared (`plan_get_exec_block_exit_speed_sqr`).
+    pub fn exit_speed_sqr(&self) -> f32 {
+        self.blocks.get(1).map_or(0.0, |b| b.entry_speed_sqr)
+    }
+
+    /// `plan_discard_current_block`: the stepper has prepped all of the front block.
+    pub fn discard_current(&mut self) {
+        if self.blocks.pop_front().is_some() && self.planned > 0 {
+            self.planned -= 1;
         }
-        let d = m.delta;
-        let unit = [d[0] / length, d[1] / length, d[2] / length];
-        let acceleration = Limits::along(&self.limits.acceleration, &unit);
-        let max_rate = Limits::along(&self.limits.max_rate, &unit);
-        let nominal_speed = m.feed.map_or(max_rate, |f| f.min(max_rate));
-        // A block entering an empty planner starts from rest (GRBL: head == tail).
-        let max_junction_sqr = match self.previous_unit.filter(|_| !self.buffer.is_empty()) {
-            None => 0.0,
-            Some(prev) => {
-                let cos = -(0..3).map(|i| prev[i] * unit[i]).sum::<f64>();
-                if cos > 0.999_999 {
-                    MIN_JUNCTION_SPEED * MIN_JUNCTION_SPEED
-                } else if cos < -0.999_999 {
-                    f64::INFINITY
-                } else {
-                    let mut ju = [unit[0] - prev[0], unit[1] - prev[1], unit[2] - prev[2]];
-                    let n = (ju[0] * ju[0] + ju[1] * ju[1] + ju[2] * ju[2]).sqrt();
-                    ju.iter_mut().for_each(|v| *v /= n);
-                    let ja = Limits::along(&self.limits.acceleration, &ju);
-                    let s = (0.5 * (1.0 - cos)).sqrt();
-                    (ja * self.limits.junction_deviation * s / (1.0 - s))
-                        .max(MIN_JUNCTION_SPEED * MIN_JUNCTION_SPEED)
-                }
+    }
+
+    /// `plan_buffer_line` and `planner_recalculate`. `prepping` is the speed the segment buffer
+    /// has reached inside the front block, if it has started on it: when the new plan changes
+    /// that block, its entry becomes that speed (`st_update_plan_block_parameters`), and the
+    /// return value says so, so the stepper recomputes its profile. Returns `None` when the move
+    /// is empty in steps and nothing was planned.
+    pub fn push(&mut self, m: &Move, tag: usize, prepping: Option<f32>) -> Option<bool> {
+        let target = self.to_steps(m.target);
+        let mut unit = [0f32; 3];
+        let mut step_event_count = 0u32;
+        for i in 0..3 {
+            let steps = target[i] - self.position[i];
+            step_event_count = step_event_count.max(steps.unsigned_abs());
+            unit[i] = steps as f32 / self.limits.steps_per_mm[i];
+        }
+        if step_event_count == 0 {
+            return None;
+        }
+        let millimeters = unit_vector(&mut unit);
+        let acceleration = limit_by_axis_maximum(&self.limits.acceleration, &unit);
+        let rapid_rate = limit_by_axis_maximum(&self.limits.max_rate, &unit);
+        let nominal_speed = match m.feed {
+            None => rapid_rate,
+            Some(f) => ((f * 60.0) as f32).min(rapid_rate),
+        }
+        .max(MINIMUM_FEED_RATE);
+
+        let max_junction_speed_sqr = if self.blocks.is_empty() {
+            0.0
+        } else {
+            let mut cos = 0f32;
+            let mut junction = [0f32; 3];
+            for i in 0..3 {
+                cos -= self.previous_unit[i] * unit[i];
+                junction[i] = unit[i] - self.previous_unit[i];
+            }
+            if cos > 0.999_999 {
+                MINIMUM_JUNCTION_SPEED * MINIMUM_JUNCTION_SPEED
+            } else if cos < -0.999_999 {
+                SOME_LARGE_VALUE
+            } else {
+                unit_vector(&mut junction);
+                let junction_acceleration =
+                    limit_by_axis_maximum(&self.limits.acceleration, &junction);
+                let sin_theta_d2 = (0.5 * (1.0 - f64::from(cos))).sqrt() as f32;
+                let speed_sqr = f64::from(
+                    junction_acceleration * self.limits.junction_deviation * sin_theta_d2,
+                ) / (1.0 - f64::from(sin_theta_d2));
+                (speed_sqr as f32).max(MINIMUM_JUNCTION_SPEED * MINIMUM_JUNCTION_SPEED)
             }
         };
-        let limit = nominal_speed.min(self.previous_nominal);
-        let block = Block {
-            millimeters: length,
+        let limit = nominal_speed.min(self.previous_nominal_speed);
+        let start = [0, 1, 2].map(|i| m.target[i] - m.delta[i]);
+        self.blocks.push_back(Block {
+            step_event_count,
+            millimeters,
             acceleration,
-            nominal_speed,
-            max_entry_speed_sqr: (limit * limit).min(max_junction_sqr),
             entry_speed_sqr: 0.0,
-            laser_on: m.laser_on,
+            max_entry_speed_sqr: (limit * limit).min(max_junction_speed_sqr),
+            nominal_speed,
             rapid: m.feed.is_none(),
+            laser_on: m.laser_on,
+            tag,
+            start,
+            end: m.target,
+            length: millimeters,
+        });
+        self.previous_nominal_speed = nominal_speed;
+        self.previous_unit = unit;
+        self.position = target;
+        Some(self.recalculate(prepping))
+    }
+
+    /// `planner_recalculate`; returns whether the front block was replanned from `prepping`.
+    fn recalculate(&mut self, prepping: Option<f32>) -> bool {
+        let n = self.blocks.len();
+        let mut index = n - 1;
+        if index == self.planned {
+            return false;
+        }
+        let mut updated = false;
+        let mut update_tail = |blocks: &mut VecDeque<Block>| {
+            if let Some(speed) = prepping {
+                blocks[0].entry_speed_sqr = speed * speed;
+                updated = true;
+            }
         };
-        self.buffer.push_back(block);
-        self.previous_unit = Some(unit);
-        self.previous_nominal = nominal_speed;
-        self.recalculate();
-        true
-    }
-
-    /// Backward pass from a stop at the end of the buffer, then a forward pass from the head,
-    /// whose entry speed is already fixed.
-    fn recalculate(&mut self) {
-        let n = self.buffer.len();
-        if n < 2 {
-            return;
+        // Reverse pass: the last block must be able to stop.
+        {
+            let b = &mut self.blocks[index];
+            b.entry_speed_sqr = b
+                .max_entry_speed_sqr
+                .min(2.0 * b.acceleration * b.millimeters);
         }
-        let mut next_entry = 0.0;
-        for k in (1..n).rev() {
-            let b = &mut self.buffer[k];
-            let reachable = next_entry + 2.0 * b.acceleration * b.millimeters;
-            b.entry_speed_sqr = b.max_entry_speed_sqr.min(reachable);
-            next_entry = b.entry_speed_sqr;
-        }
-        for k in 0..n - 1 {
-            let b = self.buffer[k];
-            let reachable = b.entry_speed_sqr + 2.0 * b.acceleration * b.millimeters;
-            let next = &mut self.buffer[k + 1];
-            next.entry_speed_sqr = next.entry_speed_sqr.min(reachable);
-        }
-    }
-
-    /// Executes the head block (it is the one the steppers run), removes it, and returns how
-    /// long it takes; `None` when the buffer is empty.
-    pub fn execute_head(&mut self) -> Option<f64> {
-        let b = self.buffer.pop_front()?;
-        let exit = self.buffer.front().map_or(0.0, |n| n.entry_speed_sqr);
-        let t = block_time(
-            b.millimeters,
-            b.entry_speed_sqr,
-            exit,
-            b.nominal_speed,
-            b.acceleration,
-        );
-        let totals = &mut self.totals;
-        totals.seconds += t;
-        totals.moves += 1;
-        if b.rapid || !b.laser_on {
-            totals.travel_seconds += t;
-            totals.travel_length += b.millimeters;
+        index -= 1;
+        if index == self.planned {
+            if index == 0 {
+                update_tail(&mut self.blocks);
+            }
         } else {
-            totals.cutting_seconds += t;
-            totals.cut_length += b.millimeters;
+            let mut current = n - 1;
+            while index != self.planned {
+                let next = current;
+                current = index;
+                index -= 1;
+                if index == 0 {
+                    update_tail(&mut self.blocks);
+                }
+                let next_entry = self.blocks[next].entry_speed_sqr;
+                let b = &mut self.blocks[current];
+                if b.entry_speed_sqr != b.max_entry_speed_sqr {
+                    let entry = next_entry + 2.0 * b.acceleration * b.millimeters;
+                    b.entry_speed_sqr = entry.min(b.max_entry_speed_sqr);
+                }
+            }
         }
-        if b.laser_on && !b.rapid {
-            totals.laser_on_seconds += t;
+        // Forward pass from the planned pointer, moving it past every block that cannot improve.
+        for index in self.planned + 1..n {
+            let current = self.blocks[index - 1];
+            let next = &mut self.blocks[index];
+            if current.entry_speed_sqr < next.entry_speed_sqr {
+                let entry =
+                    current.entry_speed_sqr + 2.0 * current.acceleration * current.millimeters;
+                if entry < next.entry_speed_sqr {
+                    next.entry_speed_sqr = entry;
+                    self.planned = index;
+                }
+            }
+            if next.entry_speed_sqr == next.max_entry_speed_sqr {
+                self.planned = index;
+            }
         }
-        Some(t)
-    }
-
-    /// Runs every buffered block to a stop (a planner sync: M3/M4/M5 changes, G4, the end).
-    pub fn drain(&mut self) {
-        while !self.buffer.is_empty() {
-            self.execute_head();
-        }
-    }
-
-    /// The machine waits `seconds` with nothing to do.
-    pub fn idle(&mut self, seconds: f64, starved: bool) {
-        self.totals.seconds += seconds;
-        if starved {
-            self.totals.starved_seconds += seconds;
-        } else {
-            self.totals.dwell_seconds += seconds;
-        }
+        updated
     }
 }

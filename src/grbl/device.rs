@@ -14,8 +14,8 @@ use std::collections::VecDeque;
 use crate::decimal::fixed3;
 use crate::gcode::interpret::{Action, MachineState};
 use crate::gcode::parse::{Line, parse_line};
-use crate::gcode::planner::{Limits, Move, PLANNER_BLOCKS, Planner};
-use crate::geom::distance_3d;
+use crate::gcode::planner::{Limits, Move, PLANNER_BLOCKS};
+use crate::gcode::stepper::{Motion, dwell_time};
 use crate::machine::GrblSettings;
 
 /// What the controller says after a reset.
@@ -129,28 +129,6 @@ pub struct Record {
     pub reports: usize,
 }
 
-#[derive(Debug, Clone, Copy)]
-struct Segment {
-    start: [f64; 3],
-    end: [f64; 3],
-    laser_on: bool,
-    rapid: bool,
-}
-
-#[derive(Debug, Clone, Copy)]
-struct Running {
-    segment: Segment,
-    duration: f64,
-    elapsed: f64,
-}
-
-impl Running {
-    /// The block's mean speed, mm/s.
-    fn speed(&self) -> f64 {
-        distance_3d(self.segment.start, self.segment.end) / self.duration.max(1e-9)
-    }
-}
-
 /// The answer a line gets once all its moves are in the planner.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Reply {
@@ -209,10 +187,8 @@ pub struct Device {
     bytes_received: usize,
     gcode_lines: usize,
     parser: MachineState,
-    planner: Planner,
-    /// The segments of the planner's blocks, in the same order.
-    queue: VecDeque<Segment>,
-    running: Option<Running>,
+    /// Planner, segment buffer and steppers: the firmware's own timing, as the estimator's.
+    motion: Motion,
     /// Actions of the current line still waiting for room in the planner.
     pending: VecDeque<Action>,
     reply: Option<Reply>,
@@ -237,7 +213,10 @@ impl Device {
         let rx_capacity = config.settings.rx_buffer_bytes;
         let mut d = Device {
             parser: MachineState::new(config.settings.arc_tolerance_mm),
-            planner: Planner::new(Limits::from_grbl(&config.settings)),
+            motion: Motion::new(
+                Limits::from_grbl(&config.settings),
+                config.settings.stepper_idle_lock_ms,
+            ),
             config,
             settings,
             rx: VecDeque::with_capacity(rx_capacity),
@@ -245,8 +224,6 @@ impl Device {
             line: Vec::new(),
             bytes_received: 0,
             gcode_lines: 0,
-            queue: VecDeque::new(),
-            running: None,
             pending: VecDeque::new(),
             reply: None,
             dwell_left: 0.0,
@@ -277,6 +254,7 @@ impl Device {
                 slot.1 = v;
             }
         };
+        set(1, f64::from(g.stepper_idle_lock_ms));
         set(11, g.junction_deviation_mm);
         set(12, g.arc_tolerance_mm);
         set(30, g.spindle_max);
@@ -292,6 +270,9 @@ impl Device {
         {
             set(110 + i as u32, rate);
             set(120 + i as u32, accel);
+        }
+        for (i, steps) in g.steps_per_mm.to_array().into_iter().enumerate() {
+            set(100 + i as u32, steps);
         }
         if config.locked {
             set(22, 1.0);
@@ -319,6 +300,8 @@ impl Device {
             y: self.setting(base + 1),
             z: self.setting(base + 2),
         };
+        g.stepper_idle_lock_ms = self.setting(1) as u32;
+        g.steps_per_mm = axes(100);
         g.max_rate_mm_min = axes(110);
         g.acceleration_mm_s2 = axes(120);
         g.junction_deviation_mm = self.setting(11);
@@ -361,7 +344,7 @@ impl Device {
     /// laser mode off the spindle output stays on whenever M3/M4 is set with S > 0.
     pub fn laser_on(&self) -> bool {
         if self.setting(32) != 0.0 {
-            self.state == DeviceState::Run && self.running.is_some_and(|r| r.segment.laser_on)
+            self.state == DeviceState::Run && self.motion.running_laser()
         } else {
             self.parser.laser_on()
         }
@@ -369,8 +352,7 @@ impl Device {
 
     /// Nothing left to do: no motion, nothing queued, nothing waiting in the buffer.
     pub fn is_quiet(&self) -> bool {
-        self.running.is_none()
-            && self.planner.is_empty()
+        self.motion.is_idle()
             && self.pending.is_empty()
             && self.reply.is_none()
             && self.rx.is_empty()
@@ -386,7 +368,7 @@ impl Device {
             b'?' => self.status_requested = true,
             b'!' => {
                 if self.state == DeviceState::Run {
-                    let speed = self.running.map_or(0.0, |r| r.speed());
+                    let speed = self.motion.speed();
                     let accel = self.config.settings.acceleration_mm_s2.x.max(1e-3);
                     self.decel_left = speed / accel;
                     self.state = DeviceState::Hold(1);
@@ -453,6 +435,10 @@ impl Device {
                 None => break,
             }
         }
+        // GRBL starts the cycle once the serial buffer is drained or the planner is full.
+        if matches!(self.state, DeviceState::Idle | DeviceState::Run) {
+            self.motion.start_cycle();
+        }
     }
 
     fn advance_motion(&mut self, dt: f64) {
@@ -474,52 +460,38 @@ impl Device {
             t -= d;
         }
         while t > 0.0 {
-            if self.running.is_none() {
-                let Some(duration) = self.planner.execute_head() else {
-                    break;
-                };
-                let segment = self
-                    .queue
-                    .pop_front()
-                    .expect("a segment for every planner block");
-                self.running = Some(Running {
-                    segment,
-                    duration,
-                    elapsed: 0.0,
-                });
-                if self.state == DeviceState::Idle {
-                    self.state = DeviceState::Run;
-                }
-            }
-            let laser = self.laser_on();
-            let r = self.running.as_mut().expect("running block");
-            let rate = f64::from(if r.segment.rapid {
+            let Some(event) = self.motion.next_event() else {
+                break;
+            };
+            let rate = f64::from(if self.motion.running_rapid() {
                 self.overrides[1]
             } else {
                 self.overrides[0]
             }) / 100.0;
-            let need = (r.duration - r.elapsed) / rate;
-            let used = need.min(t);
-            r.elapsed += used * rate;
-            t -= used;
-            let f = if r.duration > 0.0 {
-                (r.elapsed / r.duration).min(1.0)
-            } else {
-                1.0
-            };
-            let (a, b) = (r.segment.start, r.segment.end);
-            self.position = [0, 1, 2].map(|i| a[i] + (b[i] - a[i]) * f);
-            self.record.motion_seconds += used;
-            if laser {
-                self.record.laser_on_seconds += used;
+            let used = (event / rate).min(t);
+            let laser = self.laser_on();
+            let moving = self.motion.speed() > 0.0;
+            let blocks_done = &mut self.record.blocks_done;
+            let machine = self.motion.advance(used * rate, |_, _| *blocks_done += 1);
+            if moving {
+                self.record.motion_seconds += used;
+                if laser {
+                    self.record.laser_on_seconds += used;
+                }
             }
-            if used >= need {
-                self.position = b;
-                self.running = None;
-                self.record.blocks_done += 1;
+            t -= used;
+            if machine <= 0.0 && used <= 0.0 {
+                break;
             }
         }
-        if self.running.is_none() && self.planner.is_empty() && self.state == DeviceState::Run {
+        self.position = self.motion.position();
+        if self.motion.is_running() && self.state == DeviceState::Idle {
+            self.state = DeviceState::Run;
+        }
+        if !self.motion.is_running()
+            && self.motion.next_event().is_none()
+            && self.state == DeviceState::Run
+        {
             self.state = DeviceState::Idle;
         }
     }
@@ -530,7 +502,7 @@ impl Device {
         while let Some(action) = self.pending.front() {
             match action {
                 Action::Move(m) => {
-                    if self.planner.len() + usize::from(self.running.is_some()) >= PLANNER_BLOCKS {
+                    if self.motion.planner_full() {
                         return false;
                     }
                     let m = *m;
@@ -541,10 +513,14 @@ impl Device {
                 }
                 Action::Sync { dwell_seconds } => {
                     // GRBL's protocol_buffer_synchronize: wait for the planner to empty.
-                    if self.running.is_some() || !self.planner.is_empty() || self.dwell_left > 0.0 {
+                    if !self.motion.is_idle() || self.dwell_left > 0.0 {
                         return false;
                     }
-                    self.dwell_left = *dwell_seconds;
+                    self.dwell_left = if *dwell_seconds > 0.0 {
+                        dwell_time(*dwell_seconds)
+                    } else {
+                        0.0
+                    };
                     self.pending.pop_front();
                 }
             }
@@ -572,7 +548,7 @@ impl Device {
     /// Queues one straight move, checking soft limits first. Returns false when the move
     /// raised an alarm instead.
     fn plan(&mut self, m: Move) -> bool {
-        if Planner::is_negligible(&m) {
+        if m.is_empty_in(self.motion.limits()) {
             return true;
         }
         let start = self.planned;
@@ -591,13 +567,7 @@ impl Device {
         if self.state == DeviceState::Check {
             return true;
         }
-        self.planner.push(m);
-        self.queue.push_back(Segment {
-            start,
-            end,
-            laser_on: m.laser_on,
-            rapid: m.feed.is_none(),
-        });
+        self.motion.push(&m, 0);
         true
     }
 
@@ -611,9 +581,7 @@ impl Device {
     }
 
     fn flush_motion(&mut self) {
-        self.planner = Planner::new(Limits::from_grbl(&self.grbl_settings()));
-        self.queue.clear();
-        self.running = None;
+        self.motion = self.fresh_motion();
         self.pending.clear();
         self.reply = None;
         self.dwell_left = 0.0;
@@ -646,8 +614,8 @@ impl Device {
     fn report_status(&mut self) {
         self.record.reports += 1;
         let [x, y, z] = self.position;
-        let blocks = PLANNER_BLOCKS - self.planner.len() - usize::from(self.running.is_some());
-        let feed = self.running.map_or(0.0, |r| 60.0 * r.speed());
+        let blocks = PLANNER_BLOCKS - self.motion.planner_len();
+        let feed = 60.0 * self.motion.speed();
         let power = if self.laser_on() {
             self.parser.power
         } else {
@@ -839,14 +807,20 @@ impl Device {
                     Some(slot) => slot.1 = value,
                     None => return self.error(3),
                 }
-                self.planner = Planner::new(Limits::from_grbl(&self.grbl_settings()));
+                self.motion = self.fresh_motion();
             }
         }
         self.say("ok");
     }
 
     fn is_motionless(&self) -> bool {
-        self.running.is_none() && self.planner.is_empty() && self.pending.is_empty()
+        self.motion.is_idle() && self.pending.is_empty()
+    }
+
+    /// An empty planner and segment buffer for the settings now in force, at the head.
+    fn fresh_motion(&self) -> Motion {
+        let g = self.grbl_settings();
+        Motion::new(Limits::from_grbl(&g), g.stepper_idle_lock_ms).at(self.position)
     }
 }
 

@@ -8,7 +8,8 @@ use std::path::Path;
 use crate::estimate;
 use crate::gcode::interpret::{Action, MachineState, Spindle};
 use crate::gcode::parse::{Line, LineError, compact, parse_line};
-use crate::gcode::planner::{PLANNER_BLOCKS, Planner};
+use crate::gcode::planner::{Limits, PLANNER_BLOCKS};
+use crate::gcode::stepper::SEGMENTS_AHEAD;
 use crate::geom::{distance_3d, distance_to_segment_3d};
 use crate::machine::{Bed, GrblSettings};
 
@@ -88,6 +89,7 @@ impl Job {
         let name = file.display().to_string();
         let mut sent = Vec::new();
         let mut state = MachineState::new(settings.arc_tolerance_mm);
+        let limits = Limits::from_grbl(settings);
         let mut actions = Vec::new();
         let mut uses_laser = false;
         let line_error = |line: usize, error: LineError| JobError::Line {
@@ -117,7 +119,7 @@ impl Job {
                 text: compact(raw).map_err(|e| line_error(i + 1, e))?,
                 source: i + 1,
                 done_at: 0.0,
-                path: path_of(start, &actions),
+                path: path_of(start, &actions, &limits),
             });
         }
         if sent.is_empty() {
@@ -205,7 +207,8 @@ impl Job {
     /// The first line not known to have run, when `acked` lines were acknowledged, `sent`
     /// lines were sent, and the machine stopped at `position` (work coordinates). GRBL
     /// acknowledges a line when it is queued, so the lines still in its planner (at most 15
-    /// blocks) may not have run; and a line whose `ok` was still on its way when the job
+    /// blocks) or in its step segment buffer (5 segments, each of one block at most) may not
+    /// have run; and a line whose `ok` was still on its way when the job
     /// stopped may have run too. The machine's position tells which of those lines it was on.
     /// Without a position, every line that could still have been queued counts as not run.
     pub fn first_not_run(&self, acked: usize, sent: usize, position: Option<[f64; 3]>) -> usize {
@@ -214,7 +217,7 @@ impl Job {
         // Walk back over the lines the planner could still hold.
         let mut window = acked;
         let mut blocks = 0;
-        while window > 0 && blocks <= PLANNER_BLOCKS {
+        while window > 0 && blocks <= PLANNER_BLOCKS + SEGMENTS_AHEAD {
             window -= 1;
             blocks += self.lines[window].blocks();
         }
@@ -248,12 +251,13 @@ impl Job {
     }
 }
 
-fn path_of(start: [f64; 3], actions: &[Action]) -> Vec<[f64; 3]> {
+/// The points a line's planned blocks end at (moves GRBL drops for having no steps left out).
+fn path_of(start: [f64; 3], actions: &[Action], limits: &Limits) -> Vec<[f64; 3]> {
     let mut path = vec![start];
     let mut at = start;
     for a in actions {
         if let Action::Move(m) = a {
-            if Planner::is_negligible(m) {
+            if m.is_empty_in(limits) {
                 continue;
             }
             at = [0, 1, 2].map(|i| at[i] + m.delta[i]);
@@ -316,14 +320,15 @@ mod tests {
     #[test]
     fn the_line_the_machine_is_on_is_found_among_queued_and_unacknowledged_lines() {
         let job = straight_job();
-        // 30 acknowledged: the planner may still hold lines 14–29 (16 blocks back).
-        assert_eq!(job.first_not_run(30, 30, None), 14);
+        // 30 acknowledged: the planner and the segment buffer may still hold lines 9–29
+        // (15 blocks planned, 5 prepped, one more for the block the steppers are on).
+        assert_eq!(job.first_not_run(30, 30, None), 9);
         assert_eq!(job.first_not_run(30, 30, Some([20.5, 0.0, 0.0])), 20);
         // At the end of line 24 (where 25 starts): 25 has not run.
         assert_eq!(job.first_not_run(30, 30, Some([25.0, 0.0, 0.0])), 25);
         // The machine ran ahead of the oks the host had read: on line 33, sent not acked.
         assert_eq!(job.first_not_run(30, 36, Some([33.5, 0.0, 0.0])), 33);
         // Nowhere on a candidate line: everything that may be queued counts as not run.
-        assert_eq!(job.first_not_run(30, 36, Some([5.0, 3.0, 0.0])), 14);
+        assert_eq!(job.first_not_run(30, 36, Some([5.0, 3.0, 0.0])), 9);
     }
 }

@@ -105,6 +105,12 @@ pub struct Axes {
     pub z: f64,
 }
 
+impl Axes {
+    pub fn to_array(self) -> [f64; 3] {
+        [self.x, self.y, self.z]
+    }
+}
+
 /// The GRBL 1.1 settings that shape motion and the laser, named after their `$` numbers.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -128,10 +134,30 @@ pub struct GrblSettings {
     /// The controller's serial receive buffer (128 on GRBL 1.1 for the Uno).
     #[serde(default = "default_rx_buffer")]
     pub rx_buffer_bytes: usize,
+    /// `$100`–`$102`, steps/mm: GRBL plans in whole steps and times every step.
+    #[serde(default = "default_steps_per_mm")]
+    pub steps_per_mm: Axes,
+    /// `$1`, ms: how long the steppers are held each time motion runs dry (255: always on).
+    #[serde(default = "default_idle_lock")]
+    pub stepper_idle_lock_ms: u32,
 }
 
 fn default_rx_buffer() -> usize {
     128
+}
+
+/// GRBL's compiled-in `$100`–`$102`.
+fn default_steps_per_mm() -> Axes {
+    Axes {
+        x: 250.0,
+        y: 250.0,
+        z: 250.0,
+    }
+}
+
+/// GRBL's compiled-in `$1`.
+fn default_idle_lock() -> u32 {
+    25
 }
 
 /// Defaults for laser jobs.
@@ -433,6 +459,10 @@ impl GrblSettings {
                 }
             };
             match key {
+                1 if (0.0..=255.0).contains(&number) && number.fract() == 0.0 => {
+                    self.stepper_idle_lock_ms = number as u32
+                }
+                1 => return Err(fail(format!("$1={number} must be a whole number 0-255"))),
                 11 => self.junction_deviation_mm = positive(number)?,
                 12 => self.arc_tolerance_mm = positive(number)?,
                 30 => self.spindle_max = positive(number)?,
@@ -444,6 +474,9 @@ impl GrblSettings {
                 120 => self.acceleration_mm_s2.x = positive(number)?,
                 121 => self.acceleration_mm_s2.y = positive(number)?,
                 122 => self.acceleration_mm_s2.z = positive(number)?,
+                100 => self.steps_per_mm.x = positive(number)?,
+                101 => self.steps_per_mm.y = positive(number)?,
+                102 => self.steps_per_mm.z = positive(number)?,
                 _ => {}
             }
         }

@@ -70,6 +70,13 @@ impl Profile {
             }
             axes("grbl.max_rate_mm_min", &g.max_rate_mm_min)?;
             axes("grbl.acceleration_mm_s2", &g.acceleration_mm_s2)?;
+            axes("grbl.steps_per_mm", &g.steps_per_mm)?;
+            if g.stepper_idle_lock_ms > 255 {
+                return fail(
+                    "grbl.stepper_idle_lock_ms",
+                    "must be between 0 and 255 ($1)",
+                );
+            }
             positive("grbl.junction_deviation_mm", g.junction_deviation_mm)?;
             positive("grbl.arc_tolerance_mm", g.arc_tolerance_mm)?;
             positive("grbl.spindle_max", g.spindle_max)?;
