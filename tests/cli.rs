@@ -473,3 +473,33 @@ fn estimate_json_names_the_firmware_model_and_its_settings() {
     assert_eq!(m["planner_blocks"].as_u64(), Some(15));
     assert_eq!(v["stepper_lock_seconds"].as_f64(), Some(0.0));
 }
+
+#[test]
+fn forced_wire_export_and_estimate_share_one_plan_within_the_benders_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("d.csv");
+    let common = ["--machine", "diwire", "--width-mm", "100", "--force"];
+    let mut args = vec!["export", "fixtures/dolphin.sld.json", "--format", "bends"];
+    args.extend(common);
+    args.extend(["-o", csv.to_str().unwrap()]);
+    let o = sld(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = sld::export::wire::read_csv(&std::fs::read_to_string(&csv).unwrap()).unwrap();
+    let w = sld::machine::Profile::load("diwire").unwrap().wire.unwrap();
+    // --force trades accuracy only: every feed between bends is at least the minimum.
+    for r in &rows[..rows.len() - 1] {
+        assert!(r.feed_mm >= w.min_feed_mm - 1e-3, "{r:?}");
+        assert!(r.commanded_deg.abs() <= w.max_bend_deg + 1e-9, "{r:?}");
+    }
+    let mut args = vec!["estimate", "fixtures/dolphin.sld.json", "--json"];
+    args.extend(common);
+    let o = sld(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let bends = rows.iter().filter(|r| r.bend_deg != 0.0).count();
+    assert_eq!(e["bends"].as_u64(), Some(bends as u64));
+    let fed: f64 = rows.iter().map(|r| r.feed_mm).sum();
+    let wire = e["wire_length_mm"].as_f64().unwrap();
+    // The CSV rounds feeds to 0.001 mm.
+    assert!((wire - fed - w.lead_in_mm - w.lead_out_mm).abs() < 1e-3 * rows.len() as f64);
+}

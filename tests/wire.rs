@@ -43,8 +43,9 @@ fn spiral() -> Vec<DVec2> {
         .collect()
 }
 
-/// Limits every row must respect.
-fn assert_limits(plan: &wire::BendPlan, w: &WireSettings, forced: bool) {
+/// Limits every row must respect, `--force` or not: feeds between bends at least the bender's
+/// minimum, pin travel within its range, angles on its resolution.
+fn assert_limits(plan: &wire::BendPlan, w: &WireSettings) {
     let n = plan.rows.len();
     for (i, r) in plan.rows.iter().enumerate() {
         assert!(
@@ -56,7 +57,7 @@ fn assert_limits(plan: &wire::BendPlan, w: &WireSettings, forced: bool) {
             (steps - steps.round()).abs() < 1e-6,
             "row {i} not on the resolution: {r:?}"
         );
-        if i + 1 < n && !forced {
+        if i + 1 < n {
             assert!(
                 r.feed_mm >= w.min_feed_mm - 1e-9,
                 "row {i} feed too short: {r:?}"
@@ -86,7 +87,7 @@ fn circle_square_and_spiral_bend_within_tolerance() {
             plan.max_deviation_mm
         );
         assert!(plan.mean_deviation_mm < plan.max_deviation_mm);
-        assert_limits(&plan, &w, false);
+        assert_limits(&plan, &w);
         assert!(plan.crossings.is_empty(), "{name} does not cross itself");
         let total: f64 = plan.rows.iter().map(|r| r.bend_deg).sum();
         match name {
@@ -237,7 +238,7 @@ fn a_fixture_drawing_bends_and_is_timed() {
         plan.max_deviation_mm < 2.0 && plan.mean_deviation_mm < 0.3,
         "{plan:?}"
     );
-    assert_limits(&plan, &w, true);
+    assert_limits(&plan, &w);
     let e = wire::estimate(&plan, &w);
     let feed: f64 = plan.rows.iter().map(|r| r.feed_mm).sum();
     assert!((e.wire_length_mm - feed - w.lead_in_mm - w.lead_out_mm).abs() < 1e-9);
@@ -268,7 +269,7 @@ fn split_corners_do_not_drift_along_the_wire() {
     );
     assert!(plan.max_deviation_mm < 3.5, "max {}", plan.max_deviation_mm);
     assert!(plan.crossings.is_empty(), "{:?}", plan.crossings);
-    assert_limits(&plan, &w, true);
+    assert_limits(&plan, &w);
 }
 
 #[test]
@@ -284,8 +285,41 @@ fn a_letter_fixture_bends_within_the_tolerance_without_force() {
     let w = diwire();
     let plan = wire::plan(&curve, &w, 0.5, false, false).unwrap();
     assert!(plan.max_deviation_mm <= 0.5, "{}", plan.max_deviation_mm);
-    assert_limits(&plan, &w, false);
+    assert_limits(&plan, &w);
     // Reading the CSV back rebuilds the same wire.
     let rows = wire::read_csv(&wire::to_csv(&plan)).unwrap();
     assert_eq!(rows.len(), plan.rows.len());
+}
+
+/// A random wobbly open curve: a walk of `n` 2 mm steps whose heading turns by the given
+/// amounts (radians), densified to 0.25 mm.
+fn wobble(turns: &[f64]) -> Vec<DVec2> {
+    let (mut p, mut heading) = (DVec2::ZERO, 0.0f64);
+    let mut out = vec![p];
+    for t in turns {
+        heading += t;
+        let step = DVec2::from_angle(heading) * 2.0;
+        for _ in 0..8 {
+            p += step / 8.0;
+            out.push(p);
+        }
+    }
+    out
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    #[test]
+    fn force_never_exceeds_a_limit(
+        turns in proptest::collection::vec(-1.2f64..1.2, 4..60),
+        min_feed in 2.0f64..12.0,
+    ) {
+        let mut w = diwire();
+        w.min_feed_mm = min_feed;
+        // With --force a plan either keeps every limit or is refused (a bend past the pin).
+        match wire::plan(&wobble(&turns), &w, 0.3, false, true) {
+            Ok(plan) => assert_limits(&plan, &w),
+            Err(e) => proptest::prop_assert!(matches!(e, WireError::BendTooSharp { .. }), "{e}"),
+        }
+    }
 }

@@ -11,7 +11,8 @@ use super::laser::LaserArgs;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct WireArgs {
-    /// Write the sequence even when the rebuilt wire strays beyond the tolerance.
+    /// Write the sequence even when the rebuilt wire strays beyond the tolerance (feeds too
+    /// short for the bender grow to its minimum: accuracy is traded, never a machine limit).
     #[arg(long)]
     pub force: bool,
     /// Lift the wire over each self-crossing with a rotation pair (3-D benders).

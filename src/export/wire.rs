@@ -114,14 +114,19 @@ pub fn plan(
     }
     let (heading_deg, mut rows, feed) = steer(curve, wire, tolerance)?;
     let mut at = 0.0;
-    for r in &rows {
+    for r in &mut rows {
         at += r.feed_mm;
-        if r.feed_mm < wire.min_feed_mm - 1e-9 && !force {
-            return Err(WireError::FeedTooShort {
-                feed: r.feed_mm,
-                at_mm: at,
-                min: wire.min_feed_mm,
-            });
+        if r.feed_mm < wire.min_feed_mm - 1e-9 {
+            if !force {
+                return Err(WireError::FeedTooShort {
+                    feed: r.feed_mm,
+                    at_mm: at,
+                    min: wire.min_feed_mm,
+                });
+            }
+            // `--force` trades accuracy, never a machine limit: the feed grows to the
+            // minimum, and the deviation below says what that cost.
+            r.feed_mm = wire.min_feed_mm;
         }
     }
     rows.push(Bend {
