@@ -155,7 +155,8 @@ fn arcs_are_cut_into_chords_like_grbl() {
     .unwrap();
     assert_eq!(e.moves, 1 + 157);
     let chord = 2.0 * 10.0 * (std::f64::consts::PI / 157.0).sin();
-    assert!(close(e.cut_length_mm, 157.0 * chord, 1e-9));
+    // GRBL rotates the chord ends in single precision: the length agrees to float accuracy.
+    assert!(close(e.cut_length_mm, 157.0 * chord, 1e-6));
     // The chords turn gently, so the arc runs at the feed: L/v plus one v/a for the ramps.
     let rapid = estimate("G0 X10 Y0\n", &settings(), None)
         .unwrap()

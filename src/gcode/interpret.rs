@@ -4,6 +4,16 @@
 use super::parse::{Block, LineError};
 use super::planner::Move;
 
+/// GRBL's N_ARC_CORRECTION: arc chords between exact recomputations of the radius vector.
+const N_ARC_CORRECTION: usize = 12;
+/// GRBL's ARC_ANGULAR_TRAVEL_EPSILON, radians.
+const ARC_ANGULAR_TRAVEL_EPSILON: f64 = 5e-7;
+
+/// `x` rounded to the nearest single-precision float, as GRBL stores it.
+fn single(x: f64) -> f64 {
+    f64::from(x as f32)
+}
+
 /// What one block asks of the machine, in order.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {
@@ -456,10 +466,13 @@ impl MachineState {
             let mut target = self.position;
             for (i, letter) in [b'X', b'Y', b'Z'].into_iter().enumerate() {
                 if let Some(v) = b.get(letter) {
+                    // GRBL keeps coordinates in single precision: the word as a float, scaled
+                    // to mm, added to the float position in G91.
+                    let v = single(single(v) * unit);
                     target[i] = if self.relative {
-                        self.position[i] + v * unit
+                        single(self.position[i] + v)
                     } else {
-                        v * unit
+                        v
                     };
                 }
             }
@@ -568,7 +581,8 @@ impl MachineState {
         Ok([0.5 * (x - y * h_x2_div_d), 0.5 * (y + x * h_x2_div_d)])
     }
 
-    /// GRBL's `mc_arc`: equal chords whose sagitta stays within `$12`.
+    /// GRBL's `mc_arc`: equal chords whose sagitta stays within `$12`, their end points rotated
+    /// as the firmware rotates them.
     fn arc(
         &mut self,
         target: [f64; 3],
@@ -583,29 +597,49 @@ impl MachineState {
         if (radius - end_radius).abs() > 0.005 && (radius - end_radius).abs() > 0.001 * radius {
             return Err(Self::err(33, "arc end point is not on the arc"));
         }
-        let (rv0, rv1) = (-offset[0], -offset[1]);
-        let (rt0, rt1) = (target[0] - centre[0], target[1] - centre[1]);
-        let mut angle = (rv0 * rt1 - rv1 * rt0).atan2(rv0 * rt0 + rv1 * rt1);
+        // From here GRBL's arithmetic: single-precision floats, with the expressions that C
+        // evaluates in double (literals, atan2, sqrt, sin, cos) in f64.
+        let (c0, c1) = (centre[0] as f32, centre[1] as f32);
+        let (off0, off1) = (offset[0] as f32, offset[1] as f32);
+        let (mut r0, mut r1) = (-off0, -off1);
+        let (rt0, rt1) = (target[0] as f32 - c0, target[1] as f32 - c1);
+        let mut angle = f64::from(r0 * rt1 - r1 * rt0).atan2(f64::from(r0 * rt0 + r1 * rt1)) as f32;
         if cw {
-            if angle >= -1e-9 {
-                angle -= std::f64::consts::TAU;
+            if f64::from(angle) >= -ARC_ANGULAR_TRAVEL_EPSILON {
+                angle = (f64::from(angle) - std::f64::consts::TAU) as f32;
             }
-        } else if angle <= 1e-9 {
-            angle += std::f64::consts::TAU;
+        } else if f64::from(angle) <= ARC_ANGULAR_TRAVEL_EPSILON {
+            angle = (f64::from(angle) + std::f64::consts::TAU) as f32;
         }
-        let tol = self.arc_tolerance;
-        let segments =
-            ((0.5 * angle * radius).abs() / (tol * (2.0 * radius - tol)).sqrt()).floor() as usize;
-        let feed_total = self.feed_for(angle.abs() * radius)?;
+        let (radius_f, tol) = (radius as f32, self.arc_tolerance as f32);
+        let segments = ((0.5 * f64::from(angle) * f64::from(radius_f)).abs()
+            / f64::from(tol * (2.0 * radius_f - tol)).sqrt())
+        .floor() as usize;
+        let feed_total = self.feed_for(f64::from(angle.abs()) * radius)?;
         if segments > 1 {
-            let theta = angle / segments as f64;
+            let theta = angle / segments as f32;
             let dz = (target[2] - start[2]) / segments as f64;
+            // The small-angle rotation, corrected to the exact angle every N_ARC_CORRECTION.
+            let mut cos_t = (2.0 - f64::from(theta * theta)) as f32;
+            let sin_t = (f64::from(theta) * 0.16666667 * (f64::from(cos_t) + 4.0)) as f32;
+            cos_t *= 0.5;
+            let mut count = 0;
             for i in 1..segments {
-                let a = theta * i as f64;
-                let (s, c) = a.sin_cos();
+                if count < N_ARC_CORRECTION {
+                    let ri = r0 * sin_t + r1 * cos_t;
+                    r0 = r0 * cos_t - r1 * sin_t;
+                    r1 = ri;
+                    count += 1;
+                } else {
+                    let a = f64::from(i as f32 * theta);
+                    let (sin_i, cos_i) = (a.sin() as f32, a.cos() as f32);
+                    r0 = -off0 * cos_i + off1 * sin_i;
+                    r1 = -off0 * sin_i - off1 * cos_i;
+                    count = 0;
+                }
                 let p = [
-                    centre[0] + rv0 * c - rv1 * s,
-                    centre[1] + rv0 * s + rv1 * c,
+                    f64::from(c0 + r0),
+                    f64::from(c1 + r1),
                     start[2] + dz * i as f64,
                 ];
                 self.straight(p, Some(feed_total), out);
