@@ -1,6 +1,7 @@
 //! The generator: targets decoded from real image files, stippling, tours, every loss's gradient
 //! against finite differences, the rasterizer's adjoint, pruning, end conditions, determinism.
 
+use std::ops::ControlFlow;
 use std::path::Path;
 
 use glam::DVec2;
@@ -423,6 +424,7 @@ fn pruning_happens_under_the_sparsity_ramp() {
             assert!(c.weights().iter().all(|&w| (0.002..=1.0).contains(&w)));
             counts.push(r.points);
         }
+        ControlFlow::Continue(())
     })
     .unwrap();
     assert_eq!(counts.len(), 800);
@@ -445,7 +447,7 @@ fn fixed_and_horizontal_ends_are_honoured_exactly() {
     let mut p = quick_params(200);
     let (start, end) = (DVec2::new(20.0, 300.0), DVec2::new(380.0, 310.0));
     p.ends = Ends::Fixed { start, end };
-    let g = generate::generate(&source, &p, |_| {}).unwrap();
+    let g = generate::generate(&source, &p, |_| ControlFlow::Continue(())).unwrap();
     let d = &g.drawing;
     let s = d.source.to_source(d.curve.eval(0.0));
     let e = d.source.to_source(d.curve.eval(1.0));
@@ -455,7 +457,7 @@ fn fixed_and_horizontal_ends_are_honoured_exactly() {
     );
 
     p.ends = Ends::Horizontal;
-    let g = generate::generate(&source, &p, |_| {}).unwrap();
+    let g = generate::generate(&source, &p, |_| ControlFlow::Continue(())).unwrap();
     let c = &g.drawing.curve;
     let (a, b) = (c.eval(0.0), c.eval(1.0));
     assert!((a.y - b.y).abs() < 1e-9, "start and end at one height");
@@ -473,12 +475,12 @@ fn fixed_and_horizontal_ends_are_honoured_exactly() {
 fn same_seed_same_drawing() {
     let source = Source::Image("fixtures/dolphin.png".into());
     let p = quick_params(150);
-    let a = generate::generate(&source, &p, |_| {}).unwrap();
-    let b = generate::generate(&source, &p, |_| {}).unwrap();
+    let a = generate::generate(&source, &p, |_| ControlFlow::Continue(())).unwrap();
+    let b = generate::generate(&source, &p, |_| ControlFlow::Continue(())).unwrap();
     assert_eq!(a.drawing.to_json(), b.drawing.to_json());
     let mut q = p.clone();
     q.seed = 2;
-    let c = generate::generate(&source, &q, |_| {}).unwrap();
+    let c = generate::generate(&source, &q, |_| ControlFlow::Continue(())).unwrap();
     assert_ne!(a.drawing.curve, c.drawing.curve);
 }
 
@@ -490,7 +492,7 @@ fn optimized_curve_is_shorter_and_closer_to_the_edges_than_its_tour() {
         ..GenerateParams::default()
     };
     p.optimize.steps = 800;
-    let g = generate::generate(&source, &p, |_| {}).unwrap();
+    let g = generate::generate(&source, &p, |_| ControlFlow::Continue(())).unwrap();
     let before = quality::measure(&g.initial, &g.target);
     let after = quality::measure(&g.drawing.curve, &g.target);
     assert!(
@@ -510,7 +512,7 @@ fn letters_are_drawn_from_the_bundled_font() {
     };
     let mut p = GenerateParams::calligraphy();
     p.optimize.steps = 200;
-    let g = generate::generate(&source, &p, |_| {}).unwrap();
+    let g = generate::generate(&source, &p, |_| ControlFlow::Continue(())).unwrap();
     assert_eq!(g.initial.len(), 97);
     assert_eq!(g.target.method, SubjectMethod::Alpha);
     let q = quality::measure(&g.drawing.curve, &g.target);
@@ -520,7 +522,7 @@ fn letters_are_drawn_from_the_bundled_font() {
         font: Some("/no/such/font.ttf".into()),
     };
     assert!(matches!(
-        generate::generate(&missing, &p, |_| {}),
+        generate::generate(&missing, &p, |_| ControlFlow::Continue(())),
         Err(GenerateError::Io { .. })
     ));
 }
@@ -551,7 +553,7 @@ fn a_photo_like_ball_is_drawn_as_its_outline() {
         .unwrap();
     let mut p = GenerateParams::default();
     p.optimize.steps = 600;
-    let g = generate::generate(&Source::Image(path), &p, |_| {}).unwrap();
+    let g = generate::generate(&Source::Image(path), &p, |_| ControlFlow::Continue(())).unwrap();
     assert_eq!(g.target.method, SubjectMethod::ColourModel);
     // Every point of the curve lies near the ball's rim (radius 80 image px).
     let d = &g.drawing;
@@ -613,7 +615,7 @@ fn a_photo_is_drawn_along_its_features() {
     let g = generate::generate(
         &Source::Image(path.into()),
         &GenerateParams::default(),
-        |_| {},
+        |_| ControlFlow::Continue(()),
     )
     .unwrap();
     let d = &g.drawing;
@@ -645,7 +647,10 @@ fn a_blurred_photo_is_still_drawn() {
         .unwrap();
     let t = Target::from_file(&path, &SubjectChoice::Auto).unwrap();
     assert!(t.is_photo());
-    let g = generate::generate(&Source::Image(path), &quick_params(200), |_| {}).unwrap();
+    let g = generate::generate(&Source::Image(path), &quick_params(200), |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
     let length = g.drawing.curve.length();
     assert!(length.is_finite() && length > 100.0, "length {length}");
 }
@@ -688,7 +693,10 @@ fn overdraw_and_smoothness_are_measured() {
 fn varying_width_follows_the_tone_and_exports_an_outline() {
     let mut p = quick_params(300);
     p.varying_width = true;
-    let g = generate::generate(&Source::Image("fixtures/cat.png".into()), &p, |_| {}).unwrap();
+    let g = generate::generate(&Source::Image("fixtures/cat.png".into()), &p, |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
     let widths = g.drawing.curve.widths().expect("widths").to_vec();
     assert!(widths.iter().all(|&w| (0.1..=3.0).contains(&w)));
     let (lo, hi) = widths

@@ -3,6 +3,7 @@
 //! a thin bar is drawn as its outline, a user's mask of the wrong size is a clear error, and
 //! the bending energy's gradient is exact.
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use glam::DVec2;
@@ -83,7 +84,10 @@ fn a_two_part_image_is_drawn_in_both_parts() {
         (x - 100.0).hypot(y - 100.0) < 60.0 || (x - 300.0).hypot(y - 100.0) < 45.0
     });
     let path = png(dir.path(), "two.png", &image);
-    let g = generate::generate(&Source::Image(path), &quick(150), |_| {}).unwrap();
+    let g = generate::generate(&Source::Image(path), &quick(150), |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
     let d = &g.drawing;
     let line = d.source_samples(20 * d.curve.spans() + 1);
     for (centre, r) in [
@@ -112,7 +116,10 @@ fn a_thin_bar_is_drawn_as_its_outline() {
         (50.0..250.0).contains(&x) && (26.0..34.0).contains(&y)
     });
     let path = png(dir.path(), "bar.png", &image);
-    let g = generate::generate(&Source::Image(path), &quick(200), |_| {}).unwrap();
+    let g = generate::generate(&Source::Image(path), &quick(200), |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
     let d = &g.drawing;
     let line = d.source_samples(40 * d.curve.spans() + 1);
     // The line crosses the midline only near the bar's ends.

@@ -10,6 +10,7 @@ use sld::generate::guidance::{PixelLoss, RasterGuidance};
 use sld::generate::optimize::{OptimizeParams, optimize};
 use sld::generate::raster::SoftRaster;
 use sld::generate::sds::{DiffusionModel, Sds, guided, sds_gradient};
+use std::ops::ControlFlow;
 use tch::Tensor;
 
 /// Stable Diffusion's "scaled linear" schedule: ᾱ_t for t in 0..1000.
@@ -158,7 +159,9 @@ fn sds_pulls_the_curve_toward_what_the_model_knows() {
         sparsity: 0.0,
         ..OptimizeParams::default()
     };
-    optimize(&mut curve, &mut guidance, &params, |_, _| {});
+    let _ = optimize(&mut curve, &mut guidance, &params, |_, _| {
+        ControlFlow::Continue(())
+    });
     let after = mean_radius(&curve);
     assert!(
         (after - 150.0).abs() < 0.4 * (before - 150.0).abs(),

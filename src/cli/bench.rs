@@ -1,5 +1,6 @@
 //! `sld bench`: the measurements behind BENCHMARKS.md, printed as Markdown tables.
 
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
@@ -145,7 +146,9 @@ fn bench_generate(
         let tsp = grader.grade(&tsp_line);
         let params = knobs.params(image);
         let started = Instant::now();
-        let g = generate::generate(&Source::Image(image.clone()), &params, |_| {})?;
+        let g = generate::generate(&Source::Image(image.clone()), &params, |_| {
+            ControlFlow::Continue(())
+        })?;
         let secs = started.elapsed().as_secs_f64();
         times.push(secs);
         let line: Vec<DVec2> = g

@@ -91,8 +91,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let is_drawing = args.input.to_string_lossy().ends_with(".json");
     let gcode = if is_drawing {
         let drawing = Drawing::read(&args.input)?;
-        args.laser
-            .job(&drawing, &args.input.display().to_string(), &profile)?
+        args.laser.job(&drawing, &args.input, &profile)?
     } else {
         std::fs::read_to_string(&args.input)
             .with_context(|| format!("{}: cannot read", args.input.display()))?

@@ -44,11 +44,11 @@ pub struct Args {
     #[arg(long)]
     machine: Option<String>,
     #[command(flatten)]
-    laser: LaserArgs,
+    pub laser: LaserArgs,
     #[command(flatten)]
-    wire: WireArgs,
+    pub wire: WireArgs,
     #[command(flatten)]
-    embroidery: EmbroideryArgs,
+    pub embroidery: EmbroideryArgs,
 }
 
 fn machine(args: &Args) -> anyhow::Result<Profile> {
@@ -75,8 +75,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         }
         Format::Gcode => {
             let profile = machine(&args)?;
-            let source = args.drawing.display().to_string();
-            let text = args.laser.job(&drawing, &source, &profile)?;
+            let text = args.laser.job(&drawing, &args.drawing, &profile)?;
             write(&args.output, &text)?;
         }
         Format::Dst | Format::Pes => {

@@ -1,6 +1,7 @@
 //! `sld generate IMAGE -o out.sld.json [--svg out.svg] [--preview out.png]`
 
 use std::io::IsTerminal;
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -107,8 +108,8 @@ pub struct Args {
     #[arg(long)]
     varying_width: bool,
     /// Start and end exactly at X0,Y0 and X1,Y1 (source image pixels).
-    #[arg(long, value_delimiter = ',', num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"])]
-    fixed_ends: Option<Vec<f64>>,
+    #[arg(long, value_parser = super::numbers::<4>, value_name = "X0,Y0,X1,Y1")]
+    fixed_ends: Option<[f64; 4]>,
     /// Horizontal lead-in at the left and lead-out at the right, so motifs chain.
     #[arg(long, conflicts_with = "fixed_ends")]
     horizontal_ends: bool,
@@ -130,7 +131,101 @@ pub struct Args {
     sds_weight: f64,
 }
 
+impl Args {
+    /// Where the drawing is written.
+    pub fn output(&self) -> &std::path::Path {
+        &self.output
+    }
+}
+
 pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
+    let show = !ctx.quiet && std::io::stderr().is_terminal();
+    let bar = if show {
+        ProgressBar::new(0)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg:60} [{bar:30}] {pos}/{len} {elapsed}<{eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let started = Instant::now();
+    let route = matches!(args.init, InitArg::Route);
+    let result = write(&args, |event| {
+        match event {
+            Event::Stage(Stage::Target) => bar.set_message("finding the subject"),
+            Event::Stage(Stage::Initialize) => bar.set_message(if route {
+                "routing the line along the edges"
+            } else {
+                "stippling and tour"
+            }),
+            Event::Step(report, _) => {
+                bar.set_length(report.steps as u64);
+                if report.step % 10 == 0 || report.step + 1 == report.steps {
+                    let terms: Vec<String> = report
+                        .terms
+                        .iter()
+                        .map(|(n, v)| format!("{}={:.1}", &n[..3], v))
+                        .collect();
+                    bar.set_message(format!("{} pts {}", report.points, terms.join(" ")));
+                }
+                bar.set_position(report.step as u64 + 1);
+            }
+        }
+        ControlFlow::Continue(())
+    })?;
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    if !ctx.quiet {
+        let drawing = &result.drawing;
+        let q = generate::quality::measure(&drawing.curve, &result.target);
+        eprintln!(
+            "{}: {} steps, {} of {} control points kept, length {:.0} px ({:.1} diagonals), \
+             edge distance {:.1}/{:.1} px, {:.1} s",
+            args.output.display(),
+            bar.length().unwrap_or(0),
+            drawing.curve.len(),
+            result.initial.len(),
+            q.length_px,
+            q.length_diagonals,
+            q.curve_to_edges_px,
+            q.edges_to_curve_px,
+            elapsed
+        );
+    }
+    Ok(())
+}
+
+/// Generates as `args` say and writes every output they name (drawing, SVG, preview);
+/// `events` hears each stage and step, and a `Break` from it cancels the run, writing nothing.
+/// The studio runs this too, so its drawings are the command line's.
+pub fn write(
+    args: &Args,
+    events: impl FnMut(Event) -> ControlFlow<()>,
+) -> anyhow::Result<generate::Generated> {
+    let (source, params) = params(args)?;
+    let result = generate::generate(&source, &params, events)?;
+    let drawing = &result.drawing;
+    drawing.write(&args.output)?;
+    if let Some(path) = &args.svg {
+        svg::write_svg(drawing, path, &SvgOptions::default())?;
+    }
+    if let Some(path) = &args.preview {
+        let options = PreviewOptions {
+            size_px: 1024,
+            gradient: true,
+            mask: args.show_mask.then(|| result.target.mask.clone()),
+            ..PreviewOptions::default()
+        };
+        preview::write_png(drawing, path, &options)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(result)
+}
+
+/// What to draw and how, from the arguments.
+fn params(args: &Args) -> anyhow::Result<(Source, GenerateParams)> {
     let source = match (&args.image, &args.text) {
         (_, Some(text)) => Source::Text {
             text: text.clone(),
@@ -208,69 +303,5 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         (None, true) => Ends::Horizontal,
         (None, false) => Ends::Free,
     };
-
-    let show = !ctx.quiet && std::io::stderr().is_terminal();
-    let bar = if show {
-        ProgressBar::new(params.optimize.steps as u64)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} {msg:60} [{bar:30}] {pos}/{len} {elapsed}<{eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    let started = Instant::now();
-    let result = generate::generate(&source, &params, |event| match event {
-        Event::Stage(Stage::Target) => bar.set_message("finding the subject"),
-        Event::Stage(Stage::Initialize) => bar.set_message(match params.init {
-            Init::Route => "routing the line along the edges",
-            Init::Tour => "stippling and tour",
-        }),
-        Event::Step(report, _) => {
-            if report.step % 10 == 0 || report.step + 1 == report.steps {
-                let terms: Vec<String> = report
-                    .terms
-                    .iter()
-                    .map(|(n, v)| format!("{}={:.1}", &n[..3], v))
-                    .collect();
-                bar.set_message(format!("{} pts {}", report.points, terms.join(" ")));
-            }
-            bar.set_position(report.step as u64 + 1);
-        }
-    })?;
-    bar.finish_and_clear();
-    let elapsed = started.elapsed().as_secs_f64();
-    let drawing = &result.drawing;
-    drawing.write(&args.output)?;
-    if let Some(path) = &args.svg {
-        svg::write_svg(drawing, path, &SvgOptions::default())?;
-    }
-    if let Some(path) = &args.preview {
-        let options = PreviewOptions {
-            size_px: 1024,
-            gradient: true,
-            mask: args.show_mask.then(|| result.target.mask.clone()),
-            ..PreviewOptions::default()
-        };
-        preview::write_png(drawing, path, &options)
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    if !ctx.quiet {
-        let q = generate::quality::measure(&drawing.curve, &result.target);
-        eprintln!(
-            "{}: {} steps, {} of {} control points kept, length {:.0} px ({:.1} diagonals), \
-             edge distance {:.1}/{:.1} px, {:.1} s",
-            args.output.display(),
-            params.optimize.steps,
-            drawing.curve.len(),
-            result.initial.len(),
-            q.length_px,
-            q.length_diagonals,
-            q.curve_to_edges_px,
-            q.edges_to_curve_px,
-            elapsed
-        );
-    }
-    Ok(())
+    Ok((source, params))
 }

@@ -17,8 +17,8 @@ pub struct LaserArgs {
     #[arg(long)]
     pub height_mm: Option<f64>,
     /// Lower-left corner of the drawing on the bed, mm from the origin corner.
-    #[arg(long, value_delimiter = ',', num_args = 2, value_names = ["X", "Y"])]
-    pub at: Option<Vec<f64>>,
+    #[arg(long, value_parser = super::numbers::<2>, value_name = "X,Y")]
+    pub at: Option<[f64; 2]>,
     /// Rotate the drawing counter-clockwise, degrees.
     #[arg(long, default_value_t = 0.0)]
     pub rotate: f64,
@@ -55,18 +55,24 @@ impl LaserArgs {
         Placement {
             width_mm: self.width_mm,
             height_mm: self.height_mm,
-            at: self.at.as_ref().map(|v| [v[0], v[1]]),
+            at: self.at,
             rotate_deg: self.rotate,
         }
     }
 
-    /// The G-code of `drawing` on `profile`.
+    /// The G-code of `drawing` (read from `path`) on `profile`. The header names the drawing by
+    /// its file name, not the directory it was read from, so the same drawing gives the same
+    /// bytes wherever it lies (the studio's exports equal the command line's).
     pub fn job(
         &self,
         drawing: &Drawing,
-        source: &str,
+        path: &std::path::Path,
         profile: &Profile,
     ) -> anyhow::Result<String> {
+        let source = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
         let laser = profile.laser;
         let template = match &self.template {
             Some(p) => std::fs::read_to_string(p)
@@ -85,7 +91,7 @@ impl LaserArgs {
             z_step_mm: self.z_step,
             tolerance_mm: self.tolerance.unwrap_or(0.02),
             arcs: self.arcs,
-            source: source.to_string(),
+            source,
         };
         Ok(gcode::drawing_job(
             drawing, profile, &placement, &job, &template,

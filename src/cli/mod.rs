@@ -11,6 +11,7 @@ mod ports;
 mod preview;
 mod sim;
 mod stream;
+mod studio;
 mod wire;
 
 use std::process::ExitCode;
@@ -50,6 +51,23 @@ enum Command {
     Sim(sim::Args),
     /// Measure speed and quality (the figures in BENCHMARKS.md).
     Bench(bench::Args),
+    /// A local web app: draw, tune, preview on the machine, export and send a job.
+    Studio(studio::Args),
+}
+
+/// `N` comma-separated numbers (`--at X,Y`, `--fixed-ends X0,Y0,X1,Y1`).
+pub fn numbers<const N: usize>(text: &str) -> Result<[f64; N], String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("{v:?} is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    values
+        .try_into()
+        .map_err(|v: Vec<f64>| format!("expected {N} comma-separated numbers, got {}", v.len()))
 }
 
 /// `h:mm:ss`, as a person reads a job time.
@@ -77,6 +95,7 @@ pub fn main() -> ExitCode {
         Command::Ports(args) => ports::run(&ctx, args),
         Command::Sim(args) => sim::run(&ctx, args),
         Command::Bench(args) => bench::run(&ctx, args),
+        Command::Studio(args) => studio::run(&ctx, args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

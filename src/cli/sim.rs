@@ -35,7 +35,8 @@ pub struct Args {
     fault: Vec<String>,
 }
 
-pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
+/// Starts the simulator `args` describe (the studio starts its own the same way).
+pub fn start(args: &Args) -> anyhow::Result<(Sim, Profile)> {
     let profile = Profile::load(&args.machine)?;
     let settings = profile
         .grbl
@@ -61,6 +62,11 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         baud: (!args.unthrottled).then(|| args.baud.unwrap_or(settings.baud)),
     })
     .context("cannot open a pseudo-terminal")?;
+    Ok((sim, profile))
+}
+
+pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
+    let (sim, profile) = start(&args)?;
     println!("port: {}", sim.path());
     if !ctx.quiet {
         println!(

@@ -14,7 +14,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use sld::drawing::Drawing;
 use sld::grbl::job::Job;
 use sld::grbl::link::Link;
-use sld::grbl::stream::{Driver, Event, OnError, Progress, Protocol, StreamOptions};
+use sld::grbl::stream::{
+    Driver, Event, Machine, OnError, Progress, Protocol, StreamOptions, Summary,
+};
 use sld::machine::{GrblSettings, Kind, Profile};
 use tokio_serial::SerialPortBuilderExt;
 
@@ -108,9 +110,7 @@ pub fn run_engrave(ctx: &super::Context, args: EngraveCommand) -> anyhow::Result
     let profile = Profile::load(&args.machine)?;
     profile.expect_kind(Kind::Laser)?;
     let drawing = Drawing::read(&args.drawing)?;
-    let text = args
-        .laser
-        .job(&drawing, &args.drawing.display().to_string(), &profile)?;
+    let text = args.laser.job(&drawing, &args.drawing, &profile)?;
     if args.dry_run {
         let settings = grbl_settings(&profile)?;
         let job = Job::from_gcode(&text, &args.drawing, &settings, profile.bed.as_ref())?;
@@ -162,51 +162,23 @@ fn stream(
     profile: &Profile,
     args: &StreamArgs,
 ) -> anyhow::Result<()> {
-    let profile_settings = grbl_settings(profile)?;
-    let options = options(args, &profile_settings)?;
-    // Everything GRBL would refuse is refused here, before the port is touched.
-    let job = Job::from_gcode(text, source, &profile_settings, profile.bed.as_ref())?;
-    let Some(port_name) = &args.port else {
-        bail!("--port is needed to stream (or --dry-run for the estimate)");
-    };
-    let baud = args.baud.unwrap_or(profile_settings.baud);
+    let prepared = prepare(text, source, profile, args)?;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     runtime.block_on(async move {
-        let port = tokio_serial::new(port_name, baud)
-            .timeout(Duration::from_millis(100))
-            .open_native_async()
-            .with_context(|| format!("{port_name}: cannot open the serial port"))?;
         let cancel = Arc::new(AtomicBool::new(false));
         watch_ctrl_c(cancel.clone());
-        let mut link = Link::new(port, options.timeout);
-        let mut driver = Driver::new(&mut link, options.clone(), cancel);
         let bar = progress_bar(ctx);
-        let mut events = |e: Event| show(&bar, e);
-        let machine = driver
-            .connect(&profile_settings, job.uses_laser, &mut events)
-            .await?;
-        // The machine's own settings time the job.
-        let mut job = job;
-        if let Some(from) = args.from_line {
-            let index = job
-                .lines
-                .iter()
-                .position(|l| l.source >= from)
-                .with_context(|| format!("--from-line {from}: the job has no such line"))?;
-            job = job.resume_from(index, &machine.settings);
-        } else {
-            job.retime(&machine.settings);
-        }
-        if options.check_first {
-            bar.set_message("check mode ($C)");
-            driver.check(&job).await?;
-        }
-        bar.set_length(job.lines.len() as u64);
-        let result = driver.run(&job, &mut events).await;
+        let mut events = |e: Event| {
+            if let Event::Progress(p) = &e {
+                bar.set_length(p.total as u64);
+            }
+            show(&bar, e);
+        };
+        let result = prepared.run(cancel, None, &mut events).await;
         bar.finish_and_clear();
-        let summary = result?;
+        let (summary, machine) = result?;
         if !summary.errors.is_empty() {
             let list: Vec<String> = summary.errors.iter().map(|f| f.to_string()).collect();
             bail!(
@@ -226,6 +198,92 @@ fn stream(
         }
         Ok(())
     })
+}
+
+/// A job checked against GRBL's rules and the bed, with where and how to send it. The studio
+/// streams through this too.
+pub struct Prepared {
+    job: Job,
+    settings: GrblSettings,
+    options: StreamOptions,
+    port: String,
+    baud: u32,
+    from_line: Option<usize>,
+}
+
+/// Everything GRBL would refuse is refused here, before the port is touched.
+pub fn prepare(
+    text: &str,
+    source: &Path,
+    profile: &Profile,
+    args: &StreamArgs,
+) -> anyhow::Result<Prepared> {
+    let settings = grbl_settings(profile)?;
+    let options = options(args, &settings)?;
+    let job = Job::from_gcode(text, source, &settings, profile.bed.as_ref())?;
+    let Some(port) = args.port.clone() else {
+        bail!("--port is needed to stream (or --dry-run for the estimate)");
+    };
+    Ok(Prepared {
+        job,
+        baud: args.baud.unwrap_or(settings.baud),
+        settings,
+        options,
+        port,
+        from_line: args.from_line,
+    })
+}
+
+impl Prepared {
+    pub fn lines(&self) -> usize {
+        self.job.lines.len()
+    }
+
+    /// Opens the port, finds and checks the controller, and streams the job (from
+    /// `--from-line` when given). `cancel` stops it by the stop procedure; `pause`, when given,
+    /// holds and resumes it.
+    pub async fn run(
+        self,
+        cancel: Arc<AtomicBool>,
+        pause: Option<Arc<AtomicBool>>,
+        events: &mut dyn FnMut(Event),
+    ) -> anyhow::Result<(Summary, Machine)> {
+        let Prepared {
+            mut job,
+            settings,
+            options,
+            port,
+            baud,
+            from_line,
+        } = self;
+        let serial = tokio_serial::new(&port, baud)
+            .timeout(Duration::from_millis(100))
+            .open_native_async()
+            .with_context(|| format!("{port}: cannot open the serial port"))?;
+        let mut link = Link::new(serial, options.timeout);
+        let mut driver = Driver::new(&mut link, options.clone(), cancel);
+        if let Some(pause) = pause {
+            driver = driver.with_pause(pause);
+        }
+        let machine = driver.connect(&settings, job.uses_laser, events).await?;
+        // The machine's own settings time the job.
+        if let Some(from) = from_line {
+            let index = job
+                .lines
+                .iter()
+                .position(|l| l.source >= from)
+                .with_context(|| format!("--from-line {from}: the job has no such line"))?;
+            job = job.resume_from(index, &machine.settings);
+        } else {
+            job.retime(&machine.settings);
+        }
+        if options.check_first {
+            events(Event::Notice("check mode ($C)".into()));
+            driver.check(&job).await?;
+        }
+        let summary = driver.run(&job, events).await?;
+        Ok((summary, machine))
+    }
 }
 
 /// First Ctrl-C: the driver stops the job safely. Second: exit at once.

@@ -26,6 +26,8 @@ pub mod subject;
 pub mod target;
 pub mod tour;
 
+use std::ops::ControlFlow;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -64,6 +66,9 @@ pub enum GenerateError {
     /// The guidance could not be set up (a missing or mismatched model).
     #[error("{0}")]
     Guidance(String),
+    /// The caller stopped the run (the studio's Cancel).
+    #[error("cancelled")]
+    Cancelled,
     /// The optimization left non-finite numbers in the curve; nothing is written.
     #[error("the optimization diverged (non-finite control points); try other settings")]
     Diverged,
@@ -462,16 +467,20 @@ pub fn build_guidance(
     })
 }
 
-/// Runs the whole pipeline.
+/// Runs the whole pipeline; a `Break` from `events` cancels it.
 pub fn generate(
     source: &Source,
     params: &GenerateParams,
-    mut events: impl FnMut(Event),
+    mut events: impl FnMut(Event) -> ControlFlow<()>,
 ) -> Result<Generated, GenerateError> {
-    events(Event::Stage(Stage::Target));
+    if events(Event::Stage(Stage::Target)).is_break() {
+        return Err(GenerateError::Cancelled);
+    }
     let (mut target, name, sha) = load_target(source, &params.subject)?;
     let mut rng = Rng::new(params.seed);
-    events(Event::Stage(Stage::Initialize));
+    if events(Event::Stage(Stage::Initialize)).is_break() {
+        return Err(GenerateError::Cancelled);
+    }
     let mut curve = initialize(&mut target, params, &mut rng)?;
     if params.varying_width {
         curve = curve.with_uniform_widths(1.0)?;
@@ -479,9 +488,12 @@ pub fn generate(
     let initial = curve.clone();
     let mut guidance = build_guidance(&target, params, &mut rng)?;
     let optimize = params.optimize_for(&target);
-    optimize::optimize(&mut curve, guidance.as_mut(), &optimize, |r, c| {
+    let run = optimize::optimize(&mut curve, guidance.as_mut(), &optimize, |r, c| {
         events(Event::Step(r, c))
     });
+    if run.is_break() {
+        return Err(GenerateError::Cancelled);
+    }
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
     if !curve.points().iter().all(|p| p.is_finite())
         || !finite(curve.weights())

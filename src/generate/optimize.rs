@@ -2,6 +2,8 @@
 //! `L = guidance + λ_rep·repulsion + λ_short·length + λ_sparse(e)·mean(w)`, with weight clamping
 //! and pruning after every step (the reference code's schedule).
 
+use std::ops::ControlFlow;
+
 use glam::DVec2;
 
 use super::guidance::{Guidance, SampleView, Terms};
@@ -161,13 +163,14 @@ pub fn sparsity_at(params: &OptimizeParams, step: usize) -> f64 {
     params.sparsity * step as f64 / params.steps.max(1) as f64
 }
 
-/// Runs the optimization in place, calling `progress` after every step.
+/// Runs the optimization in place, calling `progress` after every step; a `Break` from it
+/// stops there (a cancelled run) and is returned.
 pub fn optimize(
     curve: &mut Urbs,
     guidance: &mut dyn Guidance,
     params: &OptimizeParams,
-    mut progress: impl FnMut(&StepReport, &Urbs),
-) {
+    mut progress: impl FnMut(&StepReport, &Urbs) -> ControlFlow<()>,
+) -> ControlFlow<()> {
     let mut basis = SampleBasis::new(curve.len(), params.samples);
     let mut adam_p = Adam::new(2 * curve.len());
     let mut adam_w = Adam::new(curve.len());
@@ -205,6 +208,7 @@ pub fn optimize(
             points: curve.len(),
             terms,
         };
-        progress(&report, curve);
+        progress(&report, curve)?;
     }
+    ControlFlow::Continue(())
 }

@@ -207,6 +207,10 @@ pub struct Driver<'a> {
     link: &'a mut Link,
     options: StreamOptions,
     cancel: Arc<AtomicBool>,
+    /// Set: hold the job (`!`); cleared: resume it (`~`). The studio's Hold and Resume.
+    pause: Option<Arc<AtomicBool>>,
+    /// Whether a `!` is in force.
+    held: bool,
     status: Option<Status>,
     /// Last work coordinate offset seen (`WCO:` comes only now and then).
     offset: [f64; 3],
@@ -224,6 +228,8 @@ impl<'a> Driver<'a> {
             link,
             options,
             cancel,
+            pause: None,
+            held: false,
             status: None,
             offset: [0.0; 3],
             last_heard: now,
@@ -231,8 +237,27 @@ impl<'a> Driver<'a> {
         }
     }
 
+    /// Lets `pause` hold and resume the job while it streams.
+    pub fn with_pause(mut self, pause: Arc<AtomicBool>) -> Self {
+        self.pause = Some(pause);
+        self
+    }
+
     fn cancelled(&self) -> bool {
         self.cancel.load(Ordering::SeqCst)
+    }
+
+    /// Sends feed hold or cycle resume when the pause flag has changed since the last look.
+    async fn follow_pause(&mut self) -> Result<(), String> {
+        let want = self
+            .pause
+            .as_ref()
+            .is_some_and(|p| p.load(Ordering::SeqCst));
+        if want != self.held {
+            self.link.write(if want { b"!" } else { b"~" }).await?;
+            self.held = want;
+        }
+        Ok(())
     }
 
     /// Reads one line (waiting at most `wait`) and keeps the status up to date.
@@ -437,7 +462,12 @@ impl<'a> Driver<'a> {
         let mut port_failed = false;
         'job: loop {
             if self.cancelled() {
-                stop_reason = Some("stopped by the user (Ctrl-C)".into());
+                stop_reason = Some("stopped by the user (Ctrl-C or Stop)".into());
+                break;
+            }
+            if let Err(why) = self.follow_pause().await {
+                stop_reason = Some(why);
+                port_failed = true;
                 break;
             }
             // Send what fits.
@@ -615,7 +645,10 @@ impl<'a> Driver<'a> {
         self.last_poll = Instant::now() - self.options.status_interval;
         loop {
             if self.cancelled() {
-                return Some("stopped by the user (Ctrl-C)".into());
+                return Some("stopped by the user (Ctrl-C or Stop)".into());
+            }
+            if let Err(why) = self.follow_pause().await {
+                return Some(why);
             }
             if let Err(why) = self.poll_status_if_due().await {
                 return Some(why);

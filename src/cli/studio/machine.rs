@@ -1,0 +1,294 @@
+//! The machine view and exports: a drawing placed on a profile's machine by the same code as
+//! `sld export` and `sld estimate` (the laser path on the bed with its estimate, the stitches in
+//! the hoop, the rebuilt wire over the drawing), and any export as `sld export`'s own bytes.
+
+use axum::Json;
+use axum::extract::State;
+use axum::http::header;
+use axum::response::IntoResponse;
+use clap::Parser as _;
+use serde::Deserialize;
+use serde_json::json;
+use sld::drawing::Drawing;
+use sld::gcode::interpret::{Action, MachineState};
+use sld::gcode::parse::{Line, parse_line};
+use sld::machine::{Kind, Profile};
+
+use super::draw::{self, option_args};
+use super::{Failure, Shared};
+
+/// Options of `sld export` for placement and the laser the page may set; none names a file.
+pub const LASER_OPTIONS: [&str; 11] = [
+    "width-mm",
+    "height-mm",
+    "at",
+    "rotate",
+    "feed",
+    "power",
+    "constant-power",
+    "passes",
+    "z-step",
+    "tolerance",
+    "arcs",
+];
+
+/// Options of `sld export` for wire and embroidery the page may set.
+const WIRE_AND_STITCH_OPTIONS: [&str; 12] = [
+    "force",
+    "hop",
+    "style",
+    "stitch-mm",
+    "bean-repeats",
+    "satin-width-mm",
+    "satin-spacing-mm",
+    "pull-compensation-mm",
+    "underlay",
+    "thread",
+    "hoop",
+    "pes-version",
+];
+
+fn machine_options() -> Vec<&'static str> {
+    LASER_OPTIONS
+        .iter()
+        .chain(&WIRE_AND_STITCH_OPTIONS)
+        .copied()
+        .collect()
+}
+
+/// `GET /api/machines`: the built-in profiles.
+pub async fn machines() -> Json<serde_json::Value> {
+    let list: Vec<_> = Profile::builtin()
+        .iter()
+        .map(|p| json!({ "name": p.name, "kind": p.kind.to_string(), "summary": p.summary() }))
+        .collect();
+    Json(json!(list))
+}
+
+/// A built-in profile by name (a client never names a profile file).
+pub fn profile(name: &str) -> Result<Profile, Failure> {
+    if !Profile::builtin_names().any(|n| n == name) {
+        return Err(Failure::bad(format!("{name:?} is not a built-in machine")));
+    }
+    Profile::load(name).map_err(Failure::bad)
+}
+
+#[derive(Deserialize)]
+pub struct MachineRequest {
+    drawing: u64,
+    machine: Option<String>,
+    /// An export format, by `sld export`'s name.
+    format: Option<String>,
+    #[serde(default)]
+    options: serde_json::Map<String, serde_json::Value>,
+}
+
+#[derive(clap::Parser)]
+#[command(no_binary_name = true)]
+struct ExportLine {
+    #[command(flatten)]
+    args: crate::cli::export::Args,
+}
+
+/// `sld export`'s arguments for `request`, writing to `output`.
+fn export_args(
+    studio: &Shared,
+    request: &MachineRequest,
+    format: &str,
+    output: &std::path::Path,
+) -> Result<crate::cli::export::Args, Failure> {
+    let drawing = draw::stored(studio, request.drawing)?;
+    let mut argv = vec![
+        drawing.display().to_string(),
+        "--format".into(),
+        format.into(),
+        "--output".into(),
+        output.display().to_string(),
+    ];
+    if let Some(m) = &request.machine {
+        profile(m)?;
+        argv.extend(["--machine".into(), m.clone()]);
+    }
+    argv.extend(option_args(&request.options, &machine_options())?);
+    ExportLine::try_parse_from(&argv)
+        .map(|l| l.args)
+        .map_err(|e| Failure::bad(e.render()))
+}
+
+/// `POST /api/export`: the bytes `sld export` writes with the same options.
+pub async fn export(
+    State(studio): State<Shared>,
+    Json(request): Json<MachineRequest>,
+) -> Result<impl IntoResponse, Failure> {
+    let format = request
+        .format
+        .clone()
+        .ok_or_else(|| Failure::bad("give a format"))?;
+    let id = studio.id();
+    let drawing = draw::stored(&studio, request.drawing)?;
+    let stem = drawing
+        .file_name()
+        .and_then(|n| n.to_str())
+        .map_or("drawing", |n| n.trim_end_matches(".sld.json"))
+        .to_string();
+    let ext = match format.as_str() {
+        "bends" => "csv",
+        "bends-json" => "json",
+        "diwire" => "txt",
+        "wire-gcode" => "nc",
+        "gcode" => "nc",
+        other => other,
+    };
+    let name = format!("{stem}.{ext}");
+    let output = studio.folder(id)?.join(&name);
+    let args = export_args(&studio, &request, &format, &output)?;
+    tokio::task::spawn_blocking(move || {
+        crate::cli::export::run(&crate::cli::Context { quiet: true }, args)
+    })
+    .await
+    .map_err(|e| Failure::from(anyhow::anyhow!("{e}")))??;
+    let bytes = std::fs::read(&output).map_err(|e| Failure::from(anyhow::anyhow!("{e}")))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}\""),
+            ),
+        ],
+        bytes,
+    ))
+}
+
+/// `POST /api/view`: what the drawing becomes on the machine.
+pub async fn view(
+    State(studio): State<Shared>,
+    Json(request): Json<MachineRequest>,
+) -> Result<Json<serde_json::Value>, Failure> {
+    let name = request
+        .machine
+        .clone()
+        .ok_or_else(|| Failure::bad("give a machine"))?;
+    let profile = profile(&name)?;
+    let format = match profile.kind {
+        Kind::Laser => "gcode",
+        Kind::Embroidery => "dst",
+        Kind::Wire => "bends",
+    };
+    let scratch = studio.folder(studio.id())?.join("unused");
+    let args = export_args(&studio, &request, format, &scratch)?;
+    let path = draw::stored(&studio, request.drawing)?;
+    let result = tokio::task::spawn_blocking(move || -> anyhow::Result<serde_json::Value> {
+        let drawing = Drawing::read(&path)?;
+        Ok(match profile.kind {
+            Kind::Laser => laser_view(&args, &drawing, &path, &profile),
+            Kind::Embroidery => embroidery_view(&args, &drawing, &path, &profile)?,
+            Kind::Wire => wire_view(&args, &drawing, &profile),
+        })
+    })
+    .await
+    .map_err(|e| Failure::from(anyhow::anyhow!("{e}")))??;
+    Ok(Json(result))
+}
+
+/// The job on the bed: cut and travel polylines (bed mm), the estimate, or why it cannot run
+/// (off the bed: the error names by how much).
+fn laser_view(
+    args: &crate::cli::export::Args,
+    drawing: &Drawing,
+    path: &std::path::Path,
+    profile: &Profile,
+) -> serde_json::Value {
+    let bed = profile.bed.map(|b| [b.width_mm, b.height_mm]);
+    let text = match args.laser.job(drawing, path, profile) {
+        Ok(t) => t,
+        Err(e) => return json!({ "kind": "laser", "bed": bed, "error": format!("{e:#}") }),
+    };
+    let settings = profile.grbl.expect("laser profiles have [grbl]");
+    let mut state = MachineState::new(settings.arc_tolerance_mm);
+    let mut actions = Vec::new();
+    // Runs of moves with the laser on (cuts) and off (travel).
+    let mut runs: Vec<(bool, Vec<[f64; 2]>)> = Vec::new();
+    let mut at = [0.0, 0.0];
+    for raw in text.lines() {
+        let Ok(Line::Block(block)) = parse_line(raw) else {
+            continue;
+        };
+        actions.clear();
+        if state.apply(&block, &mut actions).is_err() {
+            continue;
+        }
+        for a in &actions {
+            if let Action::Move(m) = a {
+                let to = [m.target[0], m.target[1]];
+                match runs.last_mut() {
+                    Some((on, points)) if *on == m.laser_on => points.push(to),
+                    _ => runs.push((m.laser_on, vec![at, to])),
+                }
+                at = to;
+            }
+        }
+    }
+    let estimate = sld::estimate::estimate(&text, &settings, Some(settings.baud)).ok();
+    json!({
+        "kind": "laser",
+        "bed": bed,
+        "runs": runs.iter().map(|(on, p)| json!({ "on": on, "points": p })).collect::<Vec<_>>(),
+        "estimate": estimate,
+        "lines": text.lines().count(),
+    })
+}
+
+/// The stitches in the hoop (mm), their count, time and thread.
+fn embroidery_view(
+    args: &crate::cli::export::Args,
+    drawing: &Drawing,
+    path: &std::path::Path,
+    profile: &Profile,
+) -> anyhow::Result<serde_json::Value> {
+    let (plan, pattern) = args.embroidery.plan(drawing, path, profile, &args.laser)?;
+    let settings = profile
+        .embroidery
+        .as_ref()
+        .expect("embroidery profiles have [embroidery]");
+    let e =
+        sld::export::embroidery::estimate::estimate(&pattern, settings, args.embroidery.is_satin());
+    Ok(json!({
+        "kind": "embroidery",
+        "hoop": { "name": plan.hoop.name, "width_mm": plan.hoop.width_mm, "height_mm": plan.hoop.height_mm },
+        "stitches": plan.stitches.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>(),
+        "estimate": e,
+    }))
+}
+
+/// The rebuilt wire over the drawing (mm), its bends, deviation and crossings.
+fn wire_view(
+    args: &crate::cli::export::Args,
+    drawing: &Drawing,
+    profile: &Profile,
+) -> serde_json::Value {
+    let curve = match sld::export::wire::drawing_polyline(drawing, &args.laser.placement()) {
+        Ok(c) => c,
+        Err(e) => return json!({ "kind": "wire", "error": e.to_string() }),
+    };
+    let drawn: Vec<[f64; 2]> = curve.iter().map(|p| [p.x, p.y]).collect();
+    match crate::cli::wire::plan(drawing, profile, &args.laser, &args.wire) {
+        Ok((plan, settings)) => {
+            let wire: Vec<[f64; 2]> = sld::export::wire::rebuild(&plan)
+                .iter()
+                .map(|p| [p.x, p.y])
+                .collect();
+            json!({
+                "kind": "wire",
+                "drawing": drawn,
+                "wire": wire,
+                "bends": plan.rows.iter().filter(|r| r.bend_deg != 0.0).count(),
+                "max_deviation_mm": plan.max_deviation_mm,
+                "mean_deviation_mm": plan.mean_deviation_mm,
+                "crossings": plan.crossings,
+                "estimate": sld::export::wire::estimate(&plan, &settings),
+            })
+        }
+        Err(e) => json!({ "kind": "wire", "drawing": drawn, "error": format!("{e:#}") }),
+    }
+}

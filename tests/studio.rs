@@ -1,0 +1,313 @@
+//! `sld studio`'s HTTP API end to end, against a real server process: upload, a drawing with
+//! its progress events equal to `sld generate`'s file, cancel, exports equal to `sld export`'s
+//! bytes, a stream to the studio's simulator with hold, resume and stop, and forged requests
+//! refused.
+
+mod support;
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+use support::Studio;
+
+fn sld(args: &[&str]) {
+    let o = Command::new(env!("CARGO_BIN_EXE_sld"))
+        .args(args)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Draws `image` with `options`; returns the events seen and the drawing's id.
+fn draw(
+    studio: &Studio,
+    image: u64,
+    options: serde_json::Value,
+) -> (Vec<(String, serde_json::Value)>, u64) {
+    let job = studio.json("/api/draw", &json!({ "image": image, "options": options }))["job"]
+        .as_u64()
+        .unwrap();
+    let events = studio.events(&format!("/api/draw/{job}/events"), |e, _| {
+        matches!(e, "done" | "error" | "cancelled")
+    });
+    let (last, data) = events.last().unwrap();
+    assert_eq!(last, "done", "{data}");
+    (events.clone(), data["drawing"].as_u64().unwrap())
+}
+
+#[test]
+fn a_drawing_and_its_exports_are_the_command_lines_own() {
+    let studio = Studio::start();
+    let dir = tempfile::tempdir().unwrap();
+    let image = studio.upload("fixtures/horse.png", "horse.png");
+    let (events, drawing) = draw(&studio, image, json!({ "steps": 60, "seed": 3 }));
+    // Progress came as frames with the curve in them, and the last one is the final step.
+    let steps: Vec<_> = events.iter().filter(|(e, _)| e == "step").collect();
+    assert!(!steps.is_empty(), "{events:?}");
+    assert!(
+        steps
+            .iter()
+            .all(|(_, f)| f["path"].as_array().unwrap().len() == 400)
+    );
+    let done = &events.last().unwrap().1;
+    assert_eq!(
+        (done["step"].as_u64(), done["steps"].as_u64()),
+        (Some(60), Some(60))
+    );
+    assert!(done["terms"].as_array().unwrap().len() >= 4);
+
+    // The drawing is the file `sld generate` writes with the same options.
+    let (status, file) = studio.get(&format!("/api/drawings/{drawing}"));
+    assert_eq!(status, 200);
+    std::fs::copy("fixtures/horse.png", dir.path().join("horse.png")).unwrap();
+    let cli = dir.path().join("cli.sld.json");
+    sld(&[
+        "generate",
+        dir.path().join("horse.png").to_str().unwrap(),
+        "-o",
+        cli.to_str().unwrap(),
+        "--steps",
+        "60",
+        "--seed",
+        "3",
+    ]);
+    assert_eq!(file, std::fs::read_to_string(&cli).unwrap());
+
+    // Exports are `sld export`'s bytes, drawing file name and all.
+    let saved = dir.path().join("horse.sld.json");
+    std::fs::write(&saved, &file).unwrap();
+    for (format, machine, options, ext, flags) in [
+        (
+            "dst",
+            "brother-se600",
+            json!({ "width-mm": 60 }),
+            "dst",
+            vec!["--width-mm", "60"],
+        ),
+        (
+            "pes",
+            "brother-se600",
+            json!({ "width-mm": 60, "style": "satin" }),
+            "pes",
+            vec!["--width-mm", "60", "--style", "satin"],
+        ),
+        (
+            "gcode",
+            "ortur-lm2-pro",
+            json!({ "width-mm": 80, "at": "10,20" }),
+            "nc",
+            vec!["--width-mm", "80", "--at", "10,20"],
+        ),
+        (
+            "bends",
+            "diwire",
+            json!({ "width-mm": 100, "force": true }),
+            "csv",
+            vec!["--width-mm", "100", "--force"],
+        ),
+    ] {
+        let (status, bytes) = studio.post_json(
+            "/api/export",
+            &json!({ "drawing": drawing, "format": format, "machine": machine, "options": options }),
+        );
+        assert_eq!(status, 200, "{format}: {}", String::from_utf8_lossy(&bytes));
+        let out = dir.path().join(format!("cli.{ext}"));
+        let mut args = vec![
+            "export",
+            saved.to_str().unwrap(),
+            "--format",
+            format,
+            "--machine",
+            machine,
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend(flags);
+        sld(&args);
+        assert_eq!(
+            bytes,
+            std::fs::read(&out).unwrap(),
+            "{format} differs from sld export"
+        );
+    }
+
+    // The machine views: the laser path on the bed with its estimate, stitches in the hoop,
+    // the rebuilt wire; and a job off the bed is named as such.
+    let view = studio.json(
+        "/api/view",
+        &json!({ "drawing": drawing, "machine": "ortur-lm2-pro", "options": { "width-mm": 80 } }),
+    );
+    assert!(
+        view["estimate"]["total_seconds"].as_f64().unwrap() > 1.0,
+        "{view}"
+    );
+    assert!(
+        view["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|r| r["on"] == true)
+    );
+    let off = studio.json(
+        "/api/view",
+        &json!({ "drawing": drawing, "machine": "generic-grbl-laser", "options": { "width-mm": 150, "at": "100,100" } }),
+    );
+    assert!(
+        off["error"].as_str().unwrap().contains("leaves the bed"),
+        "{off}"
+    );
+    let stitches = studio.json(
+        "/api/view",
+        &json!({ "drawing": drawing, "machine": "brother-se600", "options": { "width-mm": 60 } }),
+    );
+    assert!(
+        stitches["estimate"]["stitches"].as_u64().unwrap() > 50,
+        "{stitches}"
+    );
+    let wire = studio.json(
+        "/api/view",
+        &json!({ "drawing": drawing, "machine": "diwire", "options": { "width-mm": 100, "force": true } }),
+    );
+    assert!(wire["bends"].as_u64().unwrap() > 10 && wire["wire"].as_array().unwrap().len() > 10);
+}
+
+#[test]
+fn a_drawing_can_be_cancelled() {
+    let studio = Studio::start();
+    let image = studio.upload("fixtures/cat.png", "cat.png");
+    let job = studio.json(
+        "/api/draw",
+        &json!({ "image": image, "options": { "steps": 1000000 } }),
+    )["job"]
+        .as_u64()
+        .unwrap();
+    let mut asked = false;
+    let events = studio.events(&format!("/api/draw/{job}/events"), |e, _| {
+        if e == "step" && !asked {
+            asked = true;
+            studio.json(&format!("/api/draw/{job}/cancel"), &json!({}));
+        }
+        matches!(e, "done" | "error" | "cancelled")
+    });
+    assert_eq!(events.last().unwrap().0, "cancelled", "{events:?}");
+}
+
+#[test]
+fn forged_and_bad_requests_are_refused() {
+    let studio = Studio::start();
+    let h = &studio.host;
+    let body = "{}";
+    // Another site's page in the same browser: its Origin is not the studio's.
+    let forged = format!(
+        "POST /api/send/stop HTTP/1.1\r\nHost: {h}\r\nOrigin: http://evil.example\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    );
+    assert_eq!(studio.raw(&forged), 403);
+    // DNS rebinding: a name that resolves here but is not the studio's.
+    let rebound = format!(
+        "GET /api/machines HTTP/1.1\r\nHost: evil.example:{}\r\nConnection: close\r\n\r\n",
+        h.split(':').nth(1).unwrap()
+    );
+    assert_eq!(studio.raw(&rebound), 403);
+    let own = format!(
+        "GET /api/machines HTTP/1.1\r\nHost: {h}\r\nOrigin: http://{h}\r\nConnection: close\r\n\r\n"
+    );
+    assert_eq!(studio.raw(&own), 200);
+    // Not an image; too big; an option naming a file; a machine given as a path.
+    let r = Studio::agent()
+        .post(&format!("{}/api/images?name=x.png", studio.url))
+        .send(&b"not an image"[..])
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 400);
+    let big = vec![0u8; 21 * 1024 * 1024];
+    let r = Studio::agent()
+        .post(&format!("{}/api/images?name=big.png", studio.url))
+        .send(&big[..]);
+    assert!(r.is_err() || r.unwrap().status().as_u16() == 413);
+    let image = studio.upload("fixtures/horse.png", "../../etc/passwd");
+    let (status, text) = studio.post_json(
+        "/api/draw",
+        &json!({ "image": image, "options": { "mask": "/etc/passwd" } }),
+    );
+    assert_eq!(status, 400, "{}", String::from_utf8_lossy(&text));
+    let (status, _) = studio.post_json(
+        "/api/view",
+        &json!({ "drawing": 1, "machine": "/etc/machine.toml" }),
+    );
+    assert!(status == 400 || status == 404);
+}
+
+fn wait_for(
+    studio: &Studio,
+    what: &str,
+    ok: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
+    let end = Instant::now() + Duration::from_secs(60);
+    loop {
+        let (_, text) = studio.get("/api/send");
+        let s: serde_json::Value = serde_json::from_str(&text).unwrap();
+        if ok(&s) {
+            return s;
+        }
+        assert!(Instant::now() < end, "waiting for {what}: {s}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn a_job_streams_to_the_simulator_holds_resumes_and_stops() {
+    let studio = Studio::start();
+    let image = studio.upload("fixtures/horse.png", "horse.png");
+    let (_, drawing) = draw(&studio, image, json!({ "steps": 30 }));
+    // Real time: the job takes about a minute, long enough to hold, resume and stop.
+    let port = studio.json(
+        "/api/sim",
+        &json!({ "machine": "generic-grbl-laser", "time_scale": 1 }),
+    )["port"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let (_, ports) = studio.get("/api/ports");
+    assert!(ports.contains(&port), "{ports}");
+    let send = json!({ "drawing": drawing, "machine": "generic-grbl-laser", "port": port, "options": { "width-mm": 60 } });
+    studio.json("/api/send", &send);
+    wait_for(&studio, "running", |s| {
+        s["state"] == "running" && s["acked"].as_u64() > Some(0)
+    });
+    // One stream at a time.
+    let (status, _) = studio.post_json("/api/send", &send);
+    assert_eq!(status, 409);
+    studio.json("/api/send/hold", &json!({}));
+    let held = wait_for(&studio, "held", |s| {
+        s["grbl"].as_str().is_some_and(|g| g.starts_with("Hold"))
+    });
+    assert_eq!(held["state"], "held");
+    studio.json("/api/send/resume", &json!({}));
+    wait_for(&studio, "resumed", |s| s["grbl"] == "Run");
+    studio.json("/api/send/stop", &json!({}));
+    let stopped = wait_for(&studio, "stopped", |s| s["state"] == "stopped");
+    assert_eq!(stopped["halted"], true, "{stopped}");
+    assert!(
+        stopped["message"].as_str().unwrap().contains("laser off"),
+        "{stopped}"
+    );
+    assert!(stopped["resume_at"].as_u64().is_some());
+
+    // A fast simulator runs the whole job to its end.
+    let port = studio.json(
+        "/api/sim",
+        &json!({ "machine": "generic-grbl-laser", "time_scale": 100 }),
+    )["port"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let send = json!({ "drawing": drawing, "machine": "generic-grbl-laser", "port": port, "options": { "width-mm": 60 } });
+    studio.json("/api/send", &send);
+    let done = wait_for(&studio, "done", |s| {
+        matches!(s["state"].as_str(), Some("done" | "failed" | "stopped"))
+    });
+    assert_eq!(done["state"], "done", "{done}");
+    assert_eq!(done["acked"], done["total"]);
+}
