@@ -503,3 +503,69 @@ fn forced_wire_export_and_estimate_share_one_plan_within_the_benders_limits() {
     // The CSV rounds feeds to 0.001 mm.
     assert!((wire - fed - w.lead_in_mm - w.lead_out_mm).abs() < 1e-3 * rows.len() as f64);
 }
+
+#[test]
+fn a_drawing_made_for_a_bender_records_it_and_exports_for_it_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().join("dolphin.sld.json");
+    let o = sld(&[
+        "generate",
+        "fixtures/dolphin.png",
+        "-o",
+        d.to_str().unwrap(),
+        "--for",
+        "diwire",
+        "--width-mm",
+        "100",
+        "--steps",
+        "150",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("tightest bend"), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&d).unwrap()).unwrap();
+    assert_eq!(v["made_for"]["profile"], "diwire");
+    assert_eq!(v["made_for"]["width_mm"].as_f64(), Some(100.0));
+    assert!(v["made_for"]["min_radius_mm"].as_f64().unwrap() > 4.0);
+    let csv = dir.path().join("d.csv");
+    let export = |machine: &str, width: &str| {
+        sld(&[
+            "export",
+            d.to_str().unwrap(),
+            "--format",
+            "bends",
+            "--machine",
+            machine,
+            "--width-mm",
+            width,
+            "-o",
+            csv.to_str().unwrap(),
+        ])
+    };
+    // Made for it: no --force needed, no warning.
+    let o = export("diwire", "100");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+    // Smaller than it was made for: a warning that says so (the export may still fail).
+    let o = export("diwire", "50");
+    assert!(
+        stderr(&o).contains("made for diwire at 100 mm wide"),
+        "{}",
+        stderr(&o)
+    );
+    // `sld fit` adapts a drawing made for nothing in particular.
+    let fitted = dir.path().join("fitted.sld.json");
+    let o = sld(&[
+        "fit",
+        "fixtures/dolphin.sld.json",
+        "--for",
+        "diy-grbl-bender",
+        "--width-mm",
+        "80",
+        "-o",
+        fitted.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&fitted).unwrap()).unwrap();
+    assert_eq!(v["made_for"]["profile"], "diy-grbl-bender");
+}

@@ -173,27 +173,35 @@ fn a_mask_of_the_wrong_size_is_a_clear_error() {
     assert_eq!(t.method.name(), "mask");
 }
 
-#[test]
-fn bending_gradient_matches_finite_differences() {
-    let pts: Vec<DVec2> = (0..40)
+/// A wavy polyline with a little zig-zag: every term has curvature to work on.
+fn wavy(n: usize, amplitude: f64) -> Vec<DVec2> {
+    (0..n)
         .map(|i| {
-            let t = i as f64 / 39.0;
+            let t = i as f64 / (n - 1) as f64;
             DVec2::new(
                 50.0 + 300.0 * t + 3.0 * (i % 3) as f64,
-                200.0 + 80.0 * (7.0 * t).sin(),
+                200.0 + amplitude * (7.0 * t).sin(),
             )
         })
-        .collect();
+        .collect()
+}
+
+/// Checks the gradient `loss` adds (at weight 2) against central finite differences of its
+/// value, at every sample and axis.
+fn assert_matches_finite_differences(
+    pts: &[DVec2],
+    loss: impl Fn(&[DVec2], f64, &mut [DVec2]) -> f64,
+) {
     let mut grad = vec![DVec2::ZERO; pts.len()];
-    losses::bending(&pts, 2.0, &mut grad);
+    loss(pts, 2.0, &mut grad);
     let h = 1e-5;
     for i in 0..pts.len() {
         for axis in 0..2 {
             let eval = |d: f64| {
-                let mut x = pts.clone();
+                let mut x = pts.to_vec();
                 x[i][axis] += d;
                 let mut g = vec![DVec2::ZERO; x.len()];
-                2.0 * losses::bending(&x, 1.0, &mut g)
+                2.0 * loss(&x, 1.0, &mut g)
             };
             let fd = (eval(h) - eval(-h)) / (2.0 * h);
             let err = (fd - grad[i][axis]).abs() / (1.0 + fd.abs());
@@ -204,6 +212,11 @@ fn bending_gradient_matches_finite_differences() {
             );
         }
     }
+}
+
+#[test]
+fn bending_gradient_matches_finite_differences() {
+    assert_matches_finite_differences(&wavy(40, 80.0), losses::bending);
     // It is the discrete ∫κ² ds: a circle of radius r gives about 2π / r.
     let r = 40.0;
     let circle: Vec<DVec2> = (0..=400)
@@ -212,4 +225,28 @@ fn bending_gradient_matches_finite_differences() {
     let e = losses::bending(&circle, 1.0, &mut vec![DVec2::ZERO; circle.len()]);
     let want = std::f64::consts::TAU / r;
     assert!((e - want).abs() < 0.01 * want, "{e} vs {want}");
+}
+
+#[test]
+fn curvature_limit_gradient_matches_finite_differences() {
+    // Tight wiggles (radius down to a few px) against a limit of 1/15 px⁻¹: some samples over
+    // the limit, some under.
+    let pts = wavy(60, 60.0);
+    let mut probe = vec![DVec2::ZERO; pts.len()];
+    assert!(losses::curvature_limit(&pts, 1.0 / 15.0, 1.0, &mut probe) > 0.0);
+    assert_matches_finite_differences(&pts, |x, w, g| losses::curvature_limit(x, 1.0 / 15.0, w, g));
+    // Nothing bends more than a circle of radius 40 allows at a limit of radius 30: no loss.
+    let circle: Vec<DVec2> = (0..=200)
+        .map(|k| 40.0 * DVec2::from_angle(k as f64 * std::f64::consts::TAU / 200.0))
+        .collect();
+    let mut g = vec![DVec2::ZERO; circle.len()];
+    assert_eq!(
+        losses::curvature_limit(&circle, 1.0 / 30.0, 1.0, &mut g),
+        0.0
+    );
+    assert!(g.iter().all(|v| *v == DVec2::ZERO));
+    // At a limit of radius 50 it costs about its length times (1/40 − 1/50)².
+    let e = losses::curvature_limit(&circle, 1.0 / 50.0, 1.0, &mut g);
+    let want = std::f64::consts::TAU * 40.0 * (1.0 / 40.0 - 1.0 / 50.0f64).powi(2);
+    assert!((e - want).abs() < 0.02 * want, "{e} vs {want}");
 }

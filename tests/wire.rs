@@ -323,3 +323,79 @@ proptest::proptest! {
         }
     }
 }
+
+/// The wire a bends CSV describes, rebuilt from the text alone (not sld's reader): straight
+/// feeds of `feed_mm`, turning by `bend_deg` after each, from `start` heading `heading_deg`.
+fn wire_from_csv(csv: &str, start: DVec2, heading_deg: f64) -> Vec<DVec2> {
+    let (mut p, mut heading) = (start, heading_deg.to_radians());
+    let mut out = vec![p];
+    for line in csv.lines().skip(1) {
+        let cols: Vec<f64> = line.split(',').map(|c| c.parse().unwrap()).collect();
+        p += DVec2::from_angle(heading) * cols[1];
+        out.push(p);
+        heading += cols[2].to_radians();
+    }
+    out
+}
+
+fn point_to_polyline(p: DVec2, line: &[DVec2]) -> f64 {
+    line.windows(2)
+        .map(|w| {
+            let d = w[1] - w[0];
+            let t = ((p - w[0]).dot(d) / d.length_squared().max(1e-18)).clamp(0.0, 1.0);
+            p.distance(w[0] + t * d)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn drawings_fitted_for_a_bender_bend_without_force() {
+    for (fixture, machine, width) in [
+        ("fixtures/dolphin.sld.json", "diwire", 100.0),
+        ("fixtures/horse.sld.json", "diy-grbl-bender", 80.0),
+    ] {
+        let mut d = sld::drawing::Drawing::read(std::path::Path::new(fixture)).unwrap();
+        let profile = Profile::load(machine).unwrap();
+        let w = profile.wire.clone().unwrap();
+        let min_radius = sld::machine::radius::min_radius_mm(
+            &profile,
+            sld::machine::radius::Stitch::Running { stitch_mm: 2.5 },
+            0.5,
+        );
+        let limit = sld::generate::optimize::RadiusLimit {
+            min_radius_mm: min_radius,
+            width_mm: width,
+            weight: sld::generate::fit::FIT_RADIUS_WEIGHT,
+        };
+        let _ = sld::generate::fit::fit(
+            &mut d.curve,
+            limit,
+            sld::generate::fit::FIT_STEPS,
+            |_, _| std::ops::ControlFlow::Continue(()),
+        );
+        let placement = sld::geom::Placement {
+            width_mm: Some(width),
+            ..Default::default()
+        };
+        let curve = wire::drawing_polyline(&d, &placement).unwrap();
+        // No --force: every limit and the 0.5 mm tolerance hold.
+        let plan = wire::plan(&curve, &w, 0.5, false, false)
+            .unwrap_or_else(|e| panic!("{fixture} on {machine}: {e}"));
+        assert_limits(&plan, &w);
+        assert!(
+            plan.max_deviation_mm <= 0.5 && plan.mean_deviation_mm <= 0.3,
+            "{fixture} on {machine}: {:.2} / {:.2} mm",
+            plan.max_deviation_mm,
+            plan.mean_deviation_mm
+        );
+        // The CSV alone, rebuilt here, lies on the drawing as closely (the CSV rounds feeds
+        // to 0.001 mm and angles to 0.01°).
+        let csv = wire::to_csv(&plan);
+        let rebuilt = wire_from_csv(&csv, DVec2::from(plan.start), plan.heading_deg);
+        let far = curve
+            .iter()
+            .map(|p| point_to_polyline(*p, &rebuilt))
+            .fold(0.0, f64::max);
+        assert!(far <= 0.55, "{fixture}: the CSV's wire strays {far:.2} mm");
+    }
+}

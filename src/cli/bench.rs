@@ -78,11 +78,24 @@ pub struct GenerateKnobs {
     /// score with a perfect segmentation; not a verdict on the generator).
     #[arg(long)]
     ideal_subject: bool,
+    /// Draw for this machine (as `sld generate --for`), at --width-mm.
+    #[arg(long = "for", value_name = "PROFILE", requires = "width_mm")]
+    for_machine: Option<String>,
+    #[arg(long, requires = "for_machine")]
+    width_mm: Option<f64>,
 }
 
 impl GenerateKnobs {
-    fn params(&self, image: &std::path::Path) -> GenerateParams {
+    fn params(&self, image: &std::path::Path) -> anyhow::Result<GenerateParams> {
         let mut p = GenerateParams::default();
+        if let (Some(machine), Some(width)) = (&self.for_machine, self.width_mm) {
+            p.made_for = Some(super::generate::made_for(
+                machine,
+                width,
+                super::generate::StitchArg::Running,
+                2.0,
+            )?);
+        }
         if let Some(d) = self.detail {
             p.detail = d;
         }
@@ -99,7 +112,7 @@ impl GenerateKnobs {
         if self.ideal_subject && mask.exists() {
             p.subject = sld::generate::subject::SubjectChoice::Mask(mask);
         }
-        p
+        Ok(p)
     }
 }
 
@@ -144,7 +157,7 @@ fn bench_generate(
         let grader = Grader::open(image)?;
         let tsp_line = grader.tsp_art(1);
         let tsp = grader.grade(&tsp_line);
-        let params = knobs.params(image);
+        let params = knobs.params(image)?;
         let started = Instant::now();
         let g = generate::generate(&Source::Image(image.clone()), &params, |_| {
             ControlFlow::Continue(())

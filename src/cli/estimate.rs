@@ -35,7 +35,7 @@ pub struct Args {
     embroidery: EmbroideryArgs,
 }
 
-pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
+pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let profile = Profile::load(&args.machine)?;
     if profile.kind == sld::machine::Kind::Embroidery {
         let settings = profile.embroidery.as_ref().expect("embroidery profile");
@@ -43,6 +43,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             embroidery::read_stitch_file(&args.input)?
         } else {
             let drawing = Drawing::read(&args.input)?;
+            super::warn_made_for(ctx, &drawing, &profile, args.laser.width_mm);
             args.embroidery
                 .plan(&drawing, &args.input, &profile, &args.laser)?
                 .1
@@ -61,6 +62,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     }
     if profile.kind == sld::machine::Kind::Wire {
         let drawing = Drawing::read(&args.input)?;
+        super::warn_made_for(ctx, &drawing, &profile, args.laser.width_mm);
         let (plan, settings) = super::wire::plan(&drawing, &profile, &args.laser, &args.wire)?;
         let e = sld::export::wire::estimate(&plan, &settings);
         if args.json {
@@ -91,6 +93,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let is_drawing = args.input.to_string_lossy().ends_with(".json");
     let gcode = if is_drawing {
         let drawing = Drawing::read(&args.input)?;
+        super::warn_made_for(ctx, &drawing, &profile, args.laser.width_mm);
         args.laser.job(&drawing, &args.input, &profile)?
     } else {
         std::fs::read_to_string(&args.input)

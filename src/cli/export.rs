@@ -51,11 +51,13 @@ pub struct Args {
     pub embroidery: EmbroideryArgs,
 }
 
-fn machine(args: &Args) -> anyhow::Result<Profile> {
+fn machine(ctx: &super::Context, args: &Args, drawing: &Drawing) -> anyhow::Result<Profile> {
     let Some(name) = &args.machine else {
         bail!("this format needs --machine (see `sld machines`)");
     };
-    Ok(Profile::load(name)?)
+    let profile = Profile::load(name)?;
+    super::warn_made_for(ctx, drawing, &profile, args.laser.width_mm);
+    Ok(profile)
 }
 
 fn write(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
@@ -74,12 +76,12 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             svg::write_svg(&drawing, &args.output, &options)?;
         }
         Format::Gcode => {
-            let profile = machine(&args)?;
+            let profile = machine(ctx, &args, &drawing)?;
             let text = args.laser.job(&drawing, &args.drawing, &profile)?;
             write(&args.output, &text)?;
         }
         Format::Dst | Format::Pes => {
-            let profile = machine(&args)?;
+            let profile = machine(ctx, &args, &drawing)?;
             let (plan, pattern) =
                 args.embroidery
                     .plan(&drawing, &args.drawing, &profile, &args.laser)?;
@@ -109,7 +111,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             }
         }
         Format::Bends | Format::BendsJson | Format::Diwire | Format::WireGcode => {
-            let profile = machine(&args)?;
+            let profile = machine(ctx, &args, &drawing)?;
             let (plan, settings) = wire::plan(&drawing, &profile, &args.laser, &args.wire)?;
             let text = match args.format {
                 Format::Bends => sld::export::wire::to_csv(&plan),

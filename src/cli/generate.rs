@@ -8,10 +8,14 @@ use std::time::Instant;
 use anyhow::{Context as _, bail};
 use glam::DVec2;
 use indicatif::{ProgressBar, ProgressStyle};
+use sld::drawing::Drawing;
+use sld::drawing::made_for::{MadeFor, tightest};
 use sld::drawing::preview::{self, PreviewOptions};
 use sld::drawing::svg::{self, SvgOptions};
 use sld::generate::subject::SubjectChoice;
 use sld::generate::{self, Ends, Event, GenerateParams, GuidanceKind, Init, Source, Stage};
+use sld::machine::radius::{Stitch, min_radius_mm};
+use sld::machine::{Kind, Profile};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum InitArg {
@@ -31,6 +35,73 @@ enum SubjectArg {
     Border,
     /// The photo segmentation (colour model).
     Photo,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
+pub enum StitchArg {
+    Running,
+    Bean,
+    Satin,
+}
+
+impl StitchArg {
+    fn name(self) -> &'static str {
+        match self {
+            StitchArg::Running => "running",
+            StitchArg::Bean => "bean",
+            StitchArg::Satin => "satin",
+        }
+    }
+}
+
+/// The machine, size and limit `--for PROFILE --width-mm W [--style]` ask for.
+pub fn made_for(
+    profile: &str,
+    width_mm: f64,
+    style: StitchArg,
+    satin_width_mm: f64,
+) -> anyhow::Result<MadeFor> {
+    if !(width_mm > 0.0 && width_mm.is_finite()) {
+        bail!("--width-mm must be a positive size in mm");
+    }
+    let profile = Profile::load(profile)?;
+    let stitch = match style {
+        StitchArg::Satin => Stitch::Satin {
+            width_mm: satin_width_mm,
+        },
+        StitchArg::Running | StitchArg::Bean => Stitch::Running {
+            stitch_mm: EMBROIDERY_STITCH_MM,
+        },
+    };
+    let embroidery = profile.kind == Kind::Embroidery;
+    Ok(MadeFor {
+        min_radius_mm: min_radius_mm(&profile, stitch, super::wire::TOLERANCE_MM),
+        profile: profile.name,
+        width_mm,
+        style: embroidery.then(|| style.name().to_string()),
+    })
+}
+
+/// Running stitch length the limit assumes (`sld export`'s default `--stitch-mm`).
+const EMBROIDERY_STITCH_MM: f64 = 2.5;
+
+/// Prints where the drawing bends tightest at the size it was made for, against the limit.
+pub fn report_tightest(drawing: &Drawing) {
+    let Some(made) = &drawing.made_for else {
+        return;
+    };
+    if let Some(t) = tightest(drawing, made.width_mm) {
+        let verdict = if t.radius_mm >= made.min_radius_mm {
+            "within"
+        } else {
+            "UNDER"
+        };
+        eprintln!(
+            "for {} at {} mm: tightest bend {:.2} mm radius at {:.1} mm along the curve, {verdict} \
+             the machine's {:.2} mm",
+            made.profile, made.width_mm, t.radius_mm, t.at_mm, made.min_radius_mm
+        );
+    }
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -83,6 +154,19 @@ pub struct Args {
     /// Draw the subject's outline faintly in the --preview.
     #[arg(long, requires = "preview")]
     show_mask: bool,
+    /// Make the drawing for this machine (a profile name or file): its smallest radius of
+    /// curvature at --width-mm joins the optimization, and the drawing records both.
+    #[arg(long = "for", value_name = "PROFILE", requires = "width_mm")]
+    for_machine: Option<String>,
+    /// The width the drawing will be made at, mm (with --for).
+    #[arg(long, requires = "for_machine")]
+    width_mm: Option<f64>,
+    /// The stitch it will be sewn with (with --for an embroidery machine).
+    #[arg(long, value_enum, default_value = "running", requires = "for_machine")]
+    style: StitchArg,
+    /// Satin width, mm (with --style satin).
+    #[arg(long, default_value_t = 2.0, requires = "for_machine")]
+    satin_width_mm: f64,
     /// Random seed: the same seed gives the same drawing.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -179,6 +263,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let elapsed = started.elapsed().as_secs_f64();
     if !ctx.quiet {
         let drawing = &result.drawing;
+        report_tightest(drawing);
         let q = generate::quality::measure(&drawing.curve, &result.target);
         eprintln!(
             "{}: {} steps, {} of {} control points kept, length {:.0} px ({:.1} diagonals), \
@@ -240,6 +325,9 @@ fn params(args: &Args) -> anyhow::Result<(Source, GenerateParams)> {
         GenerateParams::default()
     };
     params.seed = args.seed;
+    if let (Some(machine), Some(width)) = (&args.for_machine, args.width_mm) {
+        params.made_for = Some(made_for(machine, width, args.style, args.satin_width_mm)?);
+    }
     if !(0.0..=1.0).contains(&args.detail) {
         bail!("--detail must be between 0 and 1, got {}", args.detail);
     }

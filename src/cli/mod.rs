@@ -4,6 +4,7 @@ mod bench;
 mod embroidery;
 mod estimate;
 mod export;
+mod fit;
 mod generate;
 mod laser;
 mod machines;
@@ -33,6 +34,8 @@ struct Cli {
 enum Command {
     /// Turn an image (or a letter) into one continuous curve.
     Generate(generate::Args),
+    /// Adapt a drawing to a machine's curvature limit at a size, keeping its look.
+    Fit(fit::Args),
     /// Render a drawing to a PNG preview.
     Preview(preview::Args),
     /// Export a drawing to another format.
@@ -70,6 +73,21 @@ pub fn numbers<const N: usize>(text: &str) -> Result<[f64; N], String> {
         .map_err(|v: Vec<f64>| format!("expected {N} comma-separated numbers, got {}", v.len()))
 }
 
+/// Warns when `drawing` was made for another machine or size than `profile` at `width_mm`.
+pub fn warn_made_for(
+    ctx: &Context,
+    drawing: &sld::drawing::Drawing,
+    profile: &sld::machine::Profile,
+    width_mm: Option<f64>,
+) {
+    if ctx.quiet {
+        return;
+    }
+    if let Some(warning) = sld::drawing::made_for::mismatch(drawing, &profile.name, width_mm) {
+        eprintln!("sld: warning: {warning}");
+    }
+}
+
 /// `h:mm:ss`, as a person reads a job time.
 pub fn hms(seconds: f64) -> String {
     let s = seconds.max(0.0).round() as u64;
@@ -86,6 +104,7 @@ pub fn main() -> ExitCode {
     let ctx = Context { quiet: cli.quiet };
     let result = match cli.command {
         Command::Generate(args) => generate::run(&ctx, args),
+        Command::Fit(args) => fit::run(&ctx, args),
         Command::Preview(args) => preview::run(&ctx, args),
         Command::Export(args) => export::run(&ctx, args),
         Command::Estimate(args) => estimate::run(&ctx, args),

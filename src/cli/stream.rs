@@ -110,6 +110,7 @@ pub fn run_engrave(ctx: &super::Context, args: EngraveCommand) -> anyhow::Result
     let profile = Profile::load(&args.machine)?;
     profile.expect_kind(Kind::Laser)?;
     let drawing = Drawing::read(&args.drawing)?;
+    super::warn_made_for(ctx, &drawing, &profile, args.laser.width_mm);
     let text = args.laser.job(&drawing, &args.drawing, &profile)?;
     if args.dry_run {
         let settings = grbl_settings(&profile)?;

@@ -24,7 +24,7 @@ pub struct WireArgs {
 }
 
 /// Default wire tolerance, mm.
-const TOLERANCE_MM: f64 = 0.5;
+pub const TOLERANCE_MM: f64 = 0.5;
 
 /// The bend plan of `drawing` on a wire profile, sized and toleranced by the shared placement
 /// options (`--tolerance` is 0.5 mm by default for wire).

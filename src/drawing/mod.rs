@@ -5,6 +5,7 @@
 //! versions and malformed files with an error naming the file and the field
 //! (`curve.weights[3]`), and writing goes through a temporary file and a rename.
 
+pub mod made_for;
 pub mod preview;
 pub mod sheet;
 pub mod svg;
@@ -143,6 +144,8 @@ pub struct Drawing {
     pub canvas: Canvas,
     pub source: SourceFrame,
     pub provenance: Provenance,
+    /// The machine and size it was made for (`sld generate --for`, `sld fit`).
+    pub made_for: Option<made_for::MadeFor>,
 }
 
 /// The on-disk shape of the curve.
@@ -168,6 +171,8 @@ struct DrawingFile {
     canvas: Canvas,
     source: SourceFrame,
     provenance: Provenance,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    made_for: Option<made_for::MadeFor>,
 }
 
 impl Drawing {
@@ -179,6 +184,7 @@ impl Drawing {
             canvas,
             source: SourceFrame::identity(canvas),
             provenance: Provenance::new(),
+            made_for: None,
         }
     }
 
@@ -205,6 +211,7 @@ impl Drawing {
             canvas: self.canvas,
             source: self.source,
             provenance: self.provenance.clone(),
+            made_for: self.made_for.clone(),
         };
         serde_json::to_string_pretty(&file).expect("a drawing always serializes") + "\n"
     }
@@ -263,6 +270,7 @@ impl Drawing {
             canvas: file.canvas,
             source: file.source,
             provenance: file.provenance,
+            made_for: file.made_for,
         })
     }
 

@@ -161,6 +161,10 @@ pub fn plan(
     Ok(plan)
 }
 
+/// Share of the tolerance a straight feed may deviate from the curve: the rest is room for the
+/// quantization of angles.
+pub const CHORD_SHARE: f64 = 0.6;
+
 /// Most bends one corner is split into.
 const MAX_SPLIT: usize = 8;
 
@@ -176,8 +180,7 @@ fn steer(
     wire: &WireSettings,
     tolerance: f64,
 ) -> Result<(f64, Vec<Bend>, f64), WireError> {
-    // Chords within 60 % of the tolerance leave room for the quantization of angles.
-    let chord_tol = 0.6 * tolerance;
+    let chord_tol = CHORD_SHARE * tolerance;
     let last = curve.len() - 1;
     let res = wire.bend_resolution_deg;
     let merge_below = wire.springback.min_kept_deg.max(res / 2.0);

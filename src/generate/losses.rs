@@ -51,6 +51,43 @@ pub fn bending(samples: &[DVec2], weight: f64, grad: &mut [DVec2]) -> f64 {
     total
 }
 
+/// Curvature beyond a limit: `Σ m_i · max(0, κ_i − κ_max)²`, with the discrete curvature
+/// `κ_i = ‖t_i − t_{i−1}‖ / m_i` at each interior sample (`t` the unit directions of the segments
+/// on either side, `m_i` half their summed length). Zero wherever the curve bends less than
+/// `κ_max`, so it only acts where a machine could not follow; its gradient is exact wherever
+/// the curvature is not exactly at the limit.
+pub fn curvature_limit(samples: &[DVec2], kappa_max: f64, weight: f64, grad: &mut [DVec2]) -> f64 {
+    let mut total = 0.0;
+    for i in 1..samples.len().saturating_sub(1) {
+        let (e0, e1) = (samples[i] - samples[i - 1], samples[i + 1] - samples[i]);
+        let (l0, l1) = (e0.length(), e1.length());
+        if l0 < 1e-9 || l1 < 1e-9 {
+            continue;
+        }
+        let (t0, t1) = (e0 / l0, e1 / l1);
+        let dt = t1 - t0;
+        let q = dt.length();
+        let m = 0.5 * (l0 + l1);
+        let kappa = q / m;
+        let h = kappa - kappa_max;
+        if h <= 0.0 || q < 1e-12 {
+            continue;
+        }
+        total += m * h * h;
+        // ∂κ/∂e1 = (I − t1 t1ᵀ)Δt / (q l1 m) − κ/(2m) t1 (and for e0 with Δt reversed);
+        // ∂(m h²)/∂e = h² ∂m/∂e + 2 m h ∂κ/∂e, with ∂m/∂e = t/2.
+        let project = |t: DVec2, v: DVec2| v - t * t.dot(v);
+        let dk1 = project(t1, dt) / (q * l1 * m) - 0.5 * kappa / m * t1;
+        let dk0 = -project(t0, dt) / (q * l0 * m) - 0.5 * kappa / m * t0;
+        let g1 = 0.5 * h * h * t1 + 2.0 * m * h * dk1;
+        let g0 = 0.5 * h * h * t0 + 2.0 * m * h * dk0;
+        grad[i + 1] += weight * g1;
+        grad[i] += weight * (g0 - g1);
+        grad[i - 1] -= weight * g0;
+    }
+    total
+}
+
 /// Attraction to edges: the line integral `Σ ℓ_i · DT(m_i)` of the edge map's distance
 /// transform at segment midpoints `m_i` with lengths `ℓ_i`.
 pub fn attraction(samples: &[DVec2], dt: &Field, weight: f64, grad: &mut [DVec2]) -> f64 {

@@ -8,6 +8,7 @@
 pub mod edge_graph;
 pub mod edges;
 pub mod field;
+pub mod fit;
 pub mod grade;
 pub mod grid;
 pub mod guidance;
@@ -26,9 +27,8 @@ pub mod subject;
 pub mod target;
 pub mod tour;
 
-use std::ops::ControlFlow;
-
 use std::collections::BTreeMap;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use glam::DVec2;
@@ -36,11 +36,12 @@ use serde_json::json;
 use sha2::{Digest, Sha256};
 
 use crate::curve::{CurveError, Urbs};
+use crate::drawing::made_for::MadeFor;
 use crate::drawing::{Drawing, Provenance};
 use guidance::{
     Combined, EdgeChamfer, EdgeWeights, Guidance, RasterGuidance, ToneMatch, WidthFromTone,
 };
-use optimize::{OptimizeParams, StepReport};
+use optimize::{DEFAULT_RADIUS_WEIGHT, OptimizeParams, RadiusLimit, StepReport};
 use raster::SoftRaster;
 use rng::Rng;
 use subject::{SubjectChoice, SubjectMethod};
@@ -155,6 +156,9 @@ pub struct GenerateParams {
     pub optimize: OptimizeParams,
     /// How the subject is found.
     pub subject: SubjectChoice,
+    /// The machine and size the drawing is made for: its curvature limit joins the loss, and
+    /// the drawing records it.
+    pub made_for: Option<MadeFor>,
     #[cfg(feature = "sds")]
     pub sds: Option<SdsParams>,
 }
@@ -178,6 +182,7 @@ impl Default for GenerateParams {
                 ..OptimizeParams::default()
             },
             subject: SubjectChoice::Auto,
+            made_for: None,
             #[cfg(feature = "sds")]
             sds: None,
         }
@@ -210,6 +215,16 @@ impl GenerateParams {
                 PHOTO_SPARSITY
             } else {
                 self.optimize.sparsity
+            }),
+            radius_limit: self.optimize.radius_limit.or_else(|| {
+                self.made_for
+                    .as_ref()
+                    .filter(|m| m.min_radius_mm > 0.0)
+                    .map(|m| RadiusLimit {
+                        min_radius_mm: m.min_radius_mm,
+                        width_mm: m.width_mm,
+                        weight: DEFAULT_RADIUS_WEIGHT,
+                    })
             }),
             ..self.optimize.clone()
         }
@@ -494,6 +509,15 @@ pub fn generate(
     if run.is_break() {
         return Err(GenerateError::Cancelled);
     }
+    // Made for a machine: a last pass enforces its curvature limit, keeping the look.
+    if let Some(limit) = optimize.radius_limit {
+        let fitted = fit::fit(&mut curve, limit, fit::FIT_STEPS, |r, c| {
+            events(Event::Step(r, c))
+        });
+        if fitted.is_break() {
+            return Err(GenerateError::Cancelled);
+        }
+    }
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
     if !curve.points().iter().all(|p| p.is_finite())
         || !finite(curve.weights())
@@ -510,6 +534,7 @@ pub fn generate(
         seed: Some(params.seed),
         sld_version: env!("CARGO_PKG_VERSION").to_string(),
     };
+    drawing.made_for = params.made_for.clone();
     Ok(Generated {
         drawing,
         initial,

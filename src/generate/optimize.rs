@@ -27,6 +27,8 @@ pub struct OptimizeParams {
     pub bending: f64,
     /// λ_sparse at the end of its linear ramp from 0.
     pub sparsity: f64,
+    /// The machine's smallest radius of curvature at the drawing's size, if it has one.
+    pub radius_limit: Option<RadiusLimit>,
     pub weight_range: (f64, f64),
     pub prune_below: f64,
     pub width_range: (f64, f64),
@@ -45,12 +47,27 @@ impl Default for OptimizeParams {
             shortening: 0.1,
             bending: DEFAULT_BENDING,
             sparsity: 1000.0,
+            radius_limit: None,
             weight_range: (0.001, 1.0),
             prune_below: 0.002,
             width_range: (0.1, 3.0),
         }
     }
 }
+
+/// A minimum radius of curvature, in mm at the drawing's physical width: the curve is scaled
+/// from canvas pixels as `geom::mm_transform` scales it (its width to `width_mm`), each step
+/// from the samples' own extent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RadiusLimit {
+    pub min_radius_mm: f64,
+    pub width_mm: f64,
+    pub weight: f64,
+}
+
+/// Weight of the curvature limit: strong enough that the limit wins over the guidance where
+/// they disagree (see BENCHMARKS.md).
+pub const DEFAULT_RADIUS_WEIGHT: f64 = 2000.0;
 
 /// The bending weight of default drawings (see BENCHMARKS.md for its calibration).
 pub const DEFAULT_BENDING: f64 = 20.0;
@@ -143,6 +160,13 @@ pub fn loss_and_gradient(
     if params.bending > 0.0 {
         let b = losses::bending(&samples.positions, params.bending, &mut grad_pos);
         terms.push(("bending", params.bending * b));
+    }
+    if let Some(limit) = params.radius_limit {
+        let (lo, hi) = crate::curve::bounds_of(&samples.positions);
+        let px_per_mm = (hi.x - lo.x).max(1e-9) / limit.width_mm;
+        let kappa_max = 1.0 / (limit.min_radius_mm * px_per_mm);
+        let r = losses::curvature_limit(&samples.positions, kappa_max, limit.weight, &mut grad_pos);
+        terms.push(("radius", limit.weight * r));
     }
     let mut grad = CurveGradient::zeros(curve);
     curve.backprop_samples(basis, &samples, &grad_pos, grad_w.as_deref(), &mut grad);

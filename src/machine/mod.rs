@@ -6,6 +6,7 @@
 //! The profiles in `machines/` are compiled in, so `--machine NAME` works from anywhere;
 //! `--machine path/to/file.toml` reads any other.
 
+pub mod radius;
 mod validate;
 
 use std::path::{Path, PathBuf};
