@@ -569,3 +569,90 @@ fn a_drawing_made_for_a_bender_records_it_and_exports_for_it_without_force() {
         serde_json::from_str(&std::fs::read_to_string(&fitted).unwrap()).unwrap();
     assert_eq!(v["made_for"]["profile"], "diy-grbl-bender");
 }
+
+/// Reads a satin PES back with pyembroidery (no underlay, so every stitch is a rail point,
+/// alternating sides) and returns (rail points that step backwards along the line by more
+/// than 0.05 mm, the longest zigzag stitch in mm). The first and last 8 points are the tie-in
+/// and tie-off, which go back and forth by design.
+fn satin_read_back(pes: &Path) -> (usize, f64) {
+    let script = r#"
+import sys, math, pyembroidery
+p = pyembroidery.read(sys.argv[1])
+pts = [(x / 10, y / 10) for x, y, c in p.stitches if (c & 0xFF) == pyembroidery.STITCH]
+mid = [((pts[i][0] + pts[i + 1][0]) / 2, (pts[i][1] + pts[i + 1][1]) / 2) for i in range(len(pts) - 1)]
+back = 0
+for rail in (0, 1):
+    idx = [i for i in range(rail, len(pts), 2) if 8 <= i < len(pts) - 8]
+    for a, b in zip(idx, idx[1:]):
+        j, k = max(0, a - 1), min(len(mid) - 1, a + 2)
+        t = (mid[k][0] - mid[j][0], mid[k][1] - mid[j][1])
+        n = math.hypot(*t) or 1.0
+        step = ((pts[b][0] - pts[a][0]) * t[0] + (pts[b][1] - pts[a][1]) * t[1]) / n
+        back += step < -0.05
+zig = max(math.dist(pts[i], pts[i + 1]) for i in range(8, len(pts) - 9))
+print(back, zig)
+"#;
+    let o = Command::new("python3")
+        .args(["-c", script, pes.to_str().unwrap()])
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let mut parts = text.split_whitespace();
+    (
+        parts.next().unwrap().parse().unwrap(),
+        parts.next().unwrap().parse().unwrap(),
+    )
+}
+
+#[test]
+fn satin_made_for_the_machine_keeps_its_rails_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let pes = dir.path().join("s.pes");
+    let export = |drawing: &Path| {
+        let o = sld(&[
+            "export",
+            drawing.to_str().unwrap(),
+            "--format",
+            "pes",
+            "--machine",
+            "brother-se600",
+            "--width-mm",
+            "60",
+            "--style",
+            "satin",
+            "--underlay",
+            "none",
+            "-o",
+            pes.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        satin_read_back(&pes)
+    };
+    // Made for nothing in particular, the horse's tight bends fold the inner rail back.
+    let (back, _) = export(Path::new("fixtures/horse.sld.json"));
+    assert!(back > 0, "the check sees the fold");
+    for image in ["fixtures/horse.png", "fixtures/dolphin.png"] {
+        let d = dir.path().join("d.sld.json");
+        let o = sld(&[
+            "generate",
+            image,
+            "-o",
+            d.to_str().unwrap(),
+            "--for",
+            "brother-se600",
+            "--width-mm",
+            "60",
+            "--style",
+            "satin",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let (back, zigzag) = export(&d);
+        assert_eq!(back, 0, "{image}: inner-rail points step backwards");
+        // 2 mm satin (plus 0.2 mm pull compensation a rail): no spike past 1.5× the width.
+        assert!(
+            zigzag <= 3.0,
+            "{image}: a {zigzag:.2} mm stitch on the outer rail"
+        );
+    }
+}

@@ -17,8 +17,10 @@ pub enum Stitch {
 const MARGIN: f64 = 1.1;
 /// Deviation a running stitch may cut across a bend, mm (about the thread's width).
 const STITCH_SAGITTA_MM: f64 = 0.25;
-/// Room left between a satin's inner rail and the centre of its turn, mm.
-const SATIN_CLEARANCE_MM: f64 = 0.5;
+/// Room left between a satin's inner rail and the centre of its turn, mm: the export's default
+/// 0.2 mm pull compensation and 0.8 mm to spare (at 0.5 mm the inner rail still stepped back
+/// at a few bends of the fixtures).
+const SATIN_CLEARANCE_MM: f64 = 1.0;
 
 /// The smallest radius (mm) `profile` follows: for a wire bender, feeds of its minimum length
 /// must stay within the export's chord tolerance (`tolerance_mm` shared by
