@@ -311,3 +311,29 @@ fn a_job_streams_to_the_simulator_holds_resumes_and_stops() {
     assert_eq!(done["state"], "done", "{done}");
     assert_eq!(done["acked"], done["total"]);
 }
+
+#[test]
+fn a_drawing_can_be_made_for_a_machine_and_only_a_built_in_one() {
+    let studio = Studio::start();
+    let image = studio.upload("fixtures/dolphin.png", "dolphin.png");
+    let (_, drawing) = draw(
+        &studio,
+        image,
+        json!({ "steps": 40, "for": "diwire", "width-mm": 100 }),
+    );
+    let (_, file) = studio.get(&format!("/api/drawings/{drawing}"));
+    let v: serde_json::Value = serde_json::from_str(&file).unwrap();
+    assert_eq!(v["made_for"]["profile"], "diwire");
+    // Made for it, it bends without --force.
+    let (status, bytes) = studio.post_json(
+        "/api/export",
+        &json!({ "drawing": drawing, "format": "bends", "machine": "diwire", "options": { "width-mm": 100 } }),
+    );
+    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&bytes));
+    // A profile file named by a client is refused.
+    let (status, _) = studio.post_json(
+        "/api/draw",
+        &json!({ "image": image, "options": { "for": "machines/diwire.toml", "width-mm": 100 } }),
+    );
+    assert_eq!(status, 400);
+}

@@ -25,7 +25,7 @@ use tokio_stream::wrappers::WatchStream;
 use super::{Failure, Shared};
 
 /// Knobs of `sld generate` the page may set, by their command-line names.
-const KNOBS: [&str; 14] = [
+const KNOBS: [&str; 18] = [
     "init",
     "detail",
     "subject",
@@ -40,6 +40,10 @@ const KNOBS: [&str; 14] = [
     "varying-width",
     "fixed-ends",
     "horizontal-ends",
+    "for",
+    "width-mm",
+    "style",
+    "satin-width-mm",
 ];
 
 /// Points of the curve sent in each frame.
@@ -208,6 +212,10 @@ pub async fn start(
     };
     let output = folder.join(format!("{name}.sld.json"));
     argv.extend(["--output".to_string(), output.display().to_string()]);
+    // `--for` takes a profile file too: only a built-in machine's name comes from a client.
+    if let Some(machine) = request.options.get("for").and_then(|v| v.as_str()) {
+        super::machine::profile(machine)?;
+    }
     argv.extend(option_args(&request.options, &KNOBS)?);
     let line = GenerateLine::try_parse_from(&argv).map_err(|e| Failure::bad(e.render()))?;
     let (frames, _) = watch::channel(Frame {
