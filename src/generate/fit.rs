@@ -18,7 +18,7 @@ const FIT_SAMPLES: usize = 2000;
 /// Weight of closeness (per sample, canvas px²) against the limit's [`FIT_RADIUS_WEIGHT`].
 const CLOSENESS: f64 = 1.0;
 /// The limit's weight in the fit, where it competes only with closeness.
-pub const FIT_RADIUS_WEIGHT: f64 = 50_000.0;
+pub const FIT_RADIUS_WEIGHT: f64 = 200_000.0;
 
 /// Holds each sample near where it started: `Σ ‖s_i − o_i‖² / m`.
 struct Closeness {
