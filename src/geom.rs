@@ -124,6 +124,47 @@ pub fn place(
     Ok(path)
 }
 
+/// How a polyline turns at an interior point: the unit directions of the segments before and
+/// after it, their lengths, and half their summed length `m` (the length the point stands for).
+/// Its discrete curvature `‖t1 − t0‖ / m` is what the bending energy, the curvature limit and a
+/// drawing's tightest bend all measure.
+#[derive(Debug, Clone, Copy)]
+pub struct Turn {
+    pub t0: DVec2,
+    pub t1: DVec2,
+    pub l0: f64,
+    pub l1: f64,
+    pub m: f64,
+}
+
+impl Turn {
+    /// The turn at `here`; `None` when a segment is shorter than 1e-9 (no direction).
+    pub fn at(before: DVec2, here: DVec2, after: DVec2) -> Option<Turn> {
+        let (e0, e1) = (here - before, after - here);
+        let (l0, l1) = (e0.length(), e1.length());
+        if l0 < 1e-9 || l1 < 1e-9 {
+            return None;
+        }
+        Some(Turn {
+            t0: e0 / l0,
+            t1: e1 / l1,
+            l0,
+            l1,
+            m: 0.5 * (l0 + l1),
+        })
+    }
+
+    /// `t1 − t0`.
+    pub fn dt(&self) -> DVec2 {
+        self.t1 - self.t0
+    }
+
+    /// The discrete curvature `‖t1 − t0‖ / m`.
+    pub fn curvature(&self) -> f64 {
+        self.dt().length() / self.m
+    }
+}
+
 /// Distance from `q` to the segment `a`–`b` (to `a` when the segment is a point).
 pub fn distance_to_segment(q: DVec2, a: DVec2, b: DVec2) -> f64 {
     let ab = b - a;

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::Drawing;
-use crate::geom::{Placement, mm_transform};
+use crate::geom::{Placement, Turn, mm_transform};
 
 /// The machine, size and curvature limit a drawing was made for.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,14 +48,11 @@ pub fn tightest(drawing: &Drawing, width_mm: f64) -> Option<Tightest> {
     let mut best: Option<Tightest> = None;
     let mut along = 0.0;
     for w in points.windows(3) {
-        let (e0, e1) = (w[1] - w[0], w[2] - w[1]);
-        let (l0, l1) = (e0.length(), e1.length());
-        along += l0;
-        if l0 < 1e-9 || l1 < 1e-9 {
+        along += w[1].distance(w[0]);
+        let Some(turn) = Turn::at(w[0], w[1], w[2]) else {
             continue;
-        }
-        let kappa = (e1 / l1 - e0 / l0).length() / (0.5 * (l0 + l1));
-        let radius = 1.0 / kappa.max(1e-12);
+        };
+        let radius = 1.0 / turn.curvature().max(1e-12);
         if best.is_none_or(|b| radius < b.radius_mm) {
             best = Some(Tightest {
                 radius_mm: radius,

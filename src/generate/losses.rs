@@ -5,6 +5,7 @@ use glam::DVec2;
 
 use super::field::Field;
 use super::grid::PointGrid;
+use crate::geom::Turn;
 
 /// Curve length `Σ ‖c_{i+1} − c_i‖` (the paper's shortening term).
 pub fn length(samples: &[DVec2], weight: f64, grad: &mut [DVec2]) -> f64 {
@@ -29,26 +30,33 @@ pub fn length(samples: &[DVec2], weight: f64, grad: &mut [DVec2]) -> f64 {
 pub fn bending(samples: &[DVec2], weight: f64, grad: &mut [DVec2]) -> f64 {
     let mut total = 0.0;
     for i in 1..samples.len().saturating_sub(1) {
-        let (e0, e1) = (samples[i] - samples[i - 1], samples[i + 1] - samples[i]);
-        let (l0, l1) = (e0.length(), e1.length());
-        if l0 < 1e-9 || l1 < 1e-9 {
+        let Some(turn) = Turn::at(samples[i - 1], samples[i], samples[i + 1]) else {
             continue;
-        }
-        let (t0, t1) = (e0 / l0, e1 / l1);
-        let dt = t1 - t0;
-        let m = 0.5 * (l0 + l1);
+        };
+        let Turn { t0, t1, l0, l1, m } = turn;
+        let dt = turn.dt();
         let k = dt.length_squared() / m;
         total += k;
         // ∂K/∂e1 = (2/m)(I − t1 t1ᵀ)(t1 − t0)/l1 − K/(2m) t1, and the same for e0 with the
         // sign of Δt reversed.
-        let project = |t: DVec2, v: DVec2| v - t * t.dot(v);
         let g1 = 2.0 / m * project(t1, dt) / l1 - 0.5 * k / m * t1;
         let g0 = -2.0 / m * project(t0, dt) / l0 - 0.5 * k / m * t0;
-        grad[i + 1] += weight * g1;
-        grad[i] += weight * (g0 - g1);
-        grad[i - 1] -= weight * g0;
+        add_turn_gradient(grad, i, weight, g0, g1);
     }
     total
+}
+
+/// `v` without its component along the unit vector `t`: `(I − t tᵀ) v`.
+fn project(t: DVec2, v: DVec2) -> DVec2 {
+    v - t * t.dot(v)
+}
+
+/// Adds `weight ·` the gradient of a term of the turn at sample `i`, given its gradients
+/// `g0`, `g1` with respect to the segments `e0 = s_i − s_{i−1}` and `e1 = s_{i+1} − s_i`.
+fn add_turn_gradient(grad: &mut [DVec2], i: usize, weight: f64, g0: DVec2, g1: DVec2) {
+    grad[i + 1] += weight * g1;
+    grad[i] += weight * (g0 - g1);
+    grad[i - 1] -= weight * g0;
 }
 
 /// Curvature beyond a limit: `Σ m_i · max(0, κ_i − κ_max)²`, with the discrete curvature
@@ -59,15 +67,12 @@ pub fn bending(samples: &[DVec2], weight: f64, grad: &mut [DVec2]) -> f64 {
 pub fn curvature_limit(samples: &[DVec2], kappa_max: f64, weight: f64, grad: &mut [DVec2]) -> f64 {
     let mut total = 0.0;
     for i in 1..samples.len().saturating_sub(1) {
-        let (e0, e1) = (samples[i] - samples[i - 1], samples[i + 1] - samples[i]);
-        let (l0, l1) = (e0.length(), e1.length());
-        if l0 < 1e-9 || l1 < 1e-9 {
+        let Some(turn) = Turn::at(samples[i - 1], samples[i], samples[i + 1]) else {
             continue;
-        }
-        let (t0, t1) = (e0 / l0, e1 / l1);
-        let dt = t1 - t0;
+        };
+        let Turn { t0, t1, l0, l1, m } = turn;
+        let dt = turn.dt();
         let q = dt.length();
-        let m = 0.5 * (l0 + l1);
         let kappa = q / m;
         let h = kappa - kappa_max;
         if h <= 0.0 || q < 1e-12 {
@@ -76,14 +81,11 @@ pub fn curvature_limit(samples: &[DVec2], kappa_max: f64, weight: f64, grad: &mu
         total += m * h * h;
         // ∂κ/∂e1 = (I − t1 t1ᵀ)Δt / (q l1 m) − κ/(2m) t1 (and for e0 with Δt reversed);
         // ∂(m h²)/∂e = h² ∂m/∂e + 2 m h ∂κ/∂e, with ∂m/∂e = t/2.
-        let project = |t: DVec2, v: DVec2| v - t * t.dot(v);
         let dk1 = project(t1, dt) / (q * l1 * m) - 0.5 * kappa / m * t1;
         let dk0 = -project(t0, dt) / (q * l0 * m) - 0.5 * kappa / m * t0;
         let g1 = 0.5 * h * h * t1 + 2.0 * m * h * dk1;
         let g0 = 0.5 * h * h * t0 + 2.0 * m * h * dk0;
-        grad[i + 1] += weight * g1;
-        grad[i] += weight * (g0 - g1);
-        grad[i - 1] -= weight * g0;
+        add_turn_gradient(grad, i, weight, g0, g1);
     }
     total
 }
