@@ -135,41 +135,38 @@ fn a_drawing_and_its_exports_are_the_command_lines_own() {
 
     // The machine views: the laser path on the bed with its estimate, stitches in the hoop,
     // the rebuilt wire; and a job off the bed is named as such.
-    let view = studio.json(
-        "/api/view",
-        &json!({ "drawing": drawing, "machine": "ortur-lm2-pro", "options": { "width-mm": 80 } }),
+    let view = |machine: &str, options: serde_json::Value| {
+        studio.json(
+            "/api/view",
+            &json!({ "drawing": drawing, "machine": machine, "options": options }),
+        )
+    };
+    let laser = view("ortur-lm2-pro", json!({ "width-mm": 80 }));
+    assert!(
+        laser["estimate"]["total_seconds"].as_f64().unwrap() > 1.0,
+        "{laser}"
     );
     assert!(
-        view["estimate"]["total_seconds"].as_f64().unwrap() > 1.0,
-        "{view}"
-    );
-    assert!(
-        view["runs"]
+        laser["runs"]
             .as_array()
             .unwrap()
             .iter()
             .any(|r| r["on"] == true)
     );
-    let off = studio.json(
-        "/api/view",
-        &json!({ "drawing": drawing, "machine": "generic-grbl-laser", "options": { "width-mm": 150, "at": "100,100" } }),
+    let off = view(
+        "generic-grbl-laser",
+        json!({ "width-mm": 150, "at": "100,100" }),
     );
     assert!(
         off["error"].as_str().unwrap().contains("leaves the bed"),
         "{off}"
     );
-    let stitches = studio.json(
-        "/api/view",
-        &json!({ "drawing": drawing, "machine": "brother-se600", "options": { "width-mm": 60 } }),
-    );
+    let stitches = view("brother-se600", json!({ "width-mm": 60 }));
     assert!(
         stitches["estimate"]["stitches"].as_u64().unwrap() > 50,
         "{stitches}"
     );
-    let wire = studio.json(
-        "/api/view",
-        &json!({ "drawing": drawing, "machine": "diwire", "options": { "width-mm": 100, "force": true } }),
-    );
+    let wire = view("diwire", json!({ "width-mm": 100, "force": true }));
     assert!(wire["bends"].as_u64().unwrap() > 10 && wire["wire"].as_array().unwrap().len() > 10);
 }
 

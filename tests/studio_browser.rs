@@ -103,6 +103,15 @@ async fn set(c: &Client, id: &str, value: &str) {
     e.send_keys(value).await.unwrap();
 }
 
+async fn click(c: &Client, id: &str) {
+    c.find(Locator::Id(id))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+}
+
 async fn choose(c: &Client, select: &str, value: &str) {
     c.execute(
         "const s = document.getElementById(arguments[0]); s.value = arguments[1]; s.onchange && s.onchange();",
@@ -143,12 +152,7 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         .await
         .unwrap();
     set(&c, "steps", "60").await;
-    c.find(Locator::Id("draw"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "draw").await;
     until(&c, "document.body.dataset.drawing", "the drawing", 60).await;
     let d = c
         .find(Locator::Id("curve"))
@@ -169,12 +173,7 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         .send_keys("60")
         .await
         .unwrap();
-    c.find(Locator::Id("view"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "view").await;
     until(
         &c,
         "document.querySelector('#machine-svg path.stitches')",
@@ -192,12 +191,7 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
     assert!(status.contains("stitches in the"), "{status}");
     screenshot(&c, "embroidery").await;
     choose(&c, "format", "dst").await;
-    c.find(Locator::Id("export"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "export").await;
     until(
         &c,
         "document.getElementById('last-export')",
@@ -240,12 +234,7 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
 
     // The laser job on the studio's simulator: started, the page reloaded mid-job, finished.
     choose(&c, "machine", "generic-grbl-laser").await;
-    c.find(Locator::Id("view"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "view").await;
     until(
         &c,
         "document.querySelector('#machine-svg path.cut')",
@@ -253,12 +242,7 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         20,
     )
     .await;
-    c.find(Locator::Id("start-sim"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "start-sim").await;
     until(
         &c,
         "document.getElementById('port').value.startsWith('/dev/pts/')",
@@ -266,12 +250,7 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         10,
     )
     .await;
-    c.find(Locator::Id("send"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "send").await;
     until(
         &c,
         "document.body.dataset.send === 'running'",

@@ -2,7 +2,6 @@
 //! Server-Sent Events (the curve as it optimizes, up to 10 frames a second), cancelable; the
 //! result is the file `sld generate` writes with the same options.
 
-use std::convert::Infallible;
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -14,7 +13,7 @@ use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::header;
 use axum::response::IntoResponse;
-use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
+use axum::response::sse::{KeepAlive, Sse};
 use clap::Parser as _;
 use serde::{Deserialize, Serialize};
 use sld::generate::{Event, GenerateError};
@@ -22,7 +21,7 @@ use tokio::sync::watch;
 use tokio_stream::StreamExt as _;
 use tokio_stream::wrappers::WatchStream;
 
-use super::{Failure, Shared};
+use super::{Failure, Shared, sse_event};
 
 /// Knobs of `sld generate` the page may set, by their command-line names.
 const KNOBS: [&str; 18] = [
@@ -328,14 +327,7 @@ pub async fn events(
             ended |= frame.is_final();
             go
         })
-        .map(|frame| {
-            Ok::<_, Infallible>(
-                SseEvent::default()
-                    .event(frame.kind)
-                    .json_data(&frame)
-                    .expect("frames serialize"),
-            )
-        });
+        .map(|frame| sse_event(frame.kind, &frame));
     Ok(Sse::new(stream).keep_alive(KeepAlive::default()))
 }
 

@@ -15,6 +15,7 @@ mod machine;
 mod send;
 
 use std::collections::HashMap;
+use std::convert::Infallible;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -25,6 +26,7 @@ use axum::Router;
 use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::middleware::{self, Next};
+use axum::response::sse::Event as SseEvent;
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 
@@ -114,6 +116,14 @@ impl IntoResponse for Failure {
     fn into_response(self) -> Response {
         (self.0, axum::Json(serde_json::json!({ "error": self.1 }))).into_response()
     }
+}
+
+/// One Server-Sent Event: its name and its data as JSON.
+fn sse_event(kind: &'static str, data: &impl serde::Serialize) -> Result<SseEvent, Infallible> {
+    Ok(SseEvent::default()
+        .event(kind)
+        .json_data(data)
+        .expect("studio events serialize"))
 }
 
 /// Refuses requests that do not name this server (`Host`) or that another site's page sent

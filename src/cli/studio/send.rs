@@ -6,7 +6,6 @@
 //! nothing, the job runs on (or stops, by the stop procedure, on its own faults), and the page
 //! asks `GET /api/send` when it comes back.
 
-use std::convert::Infallible;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -15,7 +14,7 @@ use axum::Json;
 use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::IntoResponse;
-use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
+use axum::response::sse::{KeepAlive, Sse};
 use clap::Parser as _;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -29,7 +28,7 @@ use tokio_stream::wrappers::WatchStream;
 
 use super::draw::{self, option_args};
 use super::machine::{LASER_OPTIONS, profile};
-use super::{Failure, Shared};
+use super::{Failure, Shared, sse_event};
 
 /// `sld stream` options the page may set.
 const STREAM_OPTIONS: [&str; 4] = ["send-response", "unlock", "check", "on-error"];
@@ -316,14 +315,8 @@ pub async fn events(State(studio): State<Shared>) -> Result<impl IntoResponse, F
         .send
         .current()
         .ok_or_else(|| Failure::missing("job"))?;
-    let stream = WatchStream::new(run.status.subscribe()).map(|status| {
-        Ok::<_, Infallible>(
-            SseEvent::default()
-                .event(status.state)
-                .json_data(&status)
-                .expect("status serializes"),
-        )
-    });
+    let stream =
+        WatchStream::new(run.status.subscribe()).map(|status| sse_event(status.state, &status));
     Ok(Sse::new(stream).keep_alive(KeepAlive::default()))
 }
 
