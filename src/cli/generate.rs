@@ -236,6 +236,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     );
     let started = Instant::now();
     let route = matches!(args.init, InitArg::Route);
+    let mut pulls = Pulls::default();
     let result = write(&args, |event| {
         match event {
             Event::Stage(Stage::Target) => bar.set_message("finding the subject"),
@@ -252,8 +253,14 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
                         .iter()
                         .map(|(n, v)| format!("{}={:.1}", &n[..3], v))
                         .collect();
-                    bar.set_message(format!("{} pts {}", report.points, terms.join(" ")));
+                    bar.set_message(format!(
+                        "{} pts {}{}",
+                        report.points,
+                        terms.join(" "),
+                        Pulls::line(&report.gradients)
+                    ));
                 }
+                pulls.add(&report.gradients);
                 bar.set_position(report.step as u64 + 1);
             }
         }
@@ -278,8 +285,67 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             q.edges_to_curve_px,
             elapsed
         );
+        if let Some(summary) = pulls.summary() {
+            eprintln!("{summary}");
+        }
     }
     Ok(())
+}
+
+/// The guidance parts' gradient sizes over a run (see `Guidance::gradient_norms`), so that a
+/// user can balance a combined guidance's weights (`--sds-weight` against the edge term).
+#[derive(Default)]
+struct Pulls {
+    /// Name, sum over steps, steps.
+    sums: Vec<(&'static str, f64, usize)>,
+}
+
+impl Pulls {
+    fn add(&mut self, gradients: &[(&'static str, f64)]) {
+        for &(name, value) in gradients {
+            match self.sums.iter_mut().find(|(n, _, _)| *n == name) {
+                Some((_, sum, count)) => {
+                    *sum += value;
+                    *count += 1;
+                }
+                None => self.sums.push((name, value, 1)),
+            }
+        }
+    }
+
+    /// The progress line's part: `|∇| edges 0.31 sds 0.052`.
+    fn line(gradients: &[(&'static str, f64)]) -> String {
+        if gradients.is_empty() {
+            return String::new();
+        }
+        let parts: Vec<String> = gradients
+            .iter()
+            .map(|(n, v)| format!("{n} {v:.3}"))
+            .collect();
+        format!(" |∇| {}", parts.join(" "))
+    }
+
+    /// One line with each part's mean gradient size and each one's ratio to the first part.
+    fn summary(&self) -> Option<String> {
+        let (first, first_sum, first_count) = *self.sums.first()?;
+        let first_mean = first_sum / first_count as f64;
+        let parts: Vec<String> = self
+            .sums
+            .iter()
+            .map(|&(name, sum, count)| {
+                let mean = sum / count as f64;
+                if name == first {
+                    format!("{name} {mean:.4}")
+                } else {
+                    format!("{name} {mean:.4} ({:.3}× {first})", mean / first_mean)
+                }
+            })
+            .collect();
+        Some(format!(
+            "guidance gradient per sample (RMS, mean of {first_count} steps): {}",
+            parts.join(", ")
+        ))
+    }
 }
 
 /// Generates as `args` say and writes every output they name (drawing, SVG, preview);

@@ -38,6 +38,13 @@ pub trait Guidance {
         grad: &mut [DVec2],
         grad_widths: Option<&mut [f64]>,
     ) -> Terms;
+
+    /// The size of each part's pull at the last evaluation: the root mean square over the
+    /// samples of its position gradient. Only a [`Combined`] term has parts to compare; the
+    /// numbers are what a user balances weights such as `--sds-weight` by.
+    fn gradient_norms(&self) -> Terms {
+        Vec::new()
+    }
 }
 
 /// Symmetric chamfer to an edge map.
@@ -267,8 +274,21 @@ impl Guidance for WidthFromTone {
     }
 }
 
-/// Several guidance terms summed.
-pub struct Combined(pub Vec<Box<dyn Guidance>>);
+/// Several guidance terms summed, each under a name, with the size of each one's pull measured
+/// at every evaluation ([`Guidance::gradient_norms`]).
+pub struct Combined {
+    parts: Vec<(&'static str, Box<dyn Guidance>)>,
+    norms: Terms,
+}
+
+impl Combined {
+    pub fn new(parts: Vec<(&'static str, Box<dyn Guidance>)>) -> Self {
+        Combined {
+            parts,
+            norms: Vec::new(),
+        }
+    }
+}
 
 impl Guidance for Combined {
     fn evaluate(
@@ -278,9 +298,22 @@ impl Guidance for Combined {
         mut grad_widths: Option<&mut [f64]>,
     ) -> Terms {
         let mut terms = Vec::new();
-        for g in &mut self.0 {
-            terms.extend(g.evaluate(view, grad, grad_widths.as_deref_mut()));
+        let mut part_grad = vec![DVec2::ZERO; grad.len()];
+        self.norms.clear();
+        for (name, part) in &mut self.parts {
+            part_grad.fill(DVec2::ZERO);
+            terms.extend(part.evaluate(view, &mut part_grad, grad_widths.as_deref_mut()));
+            let squares: f64 = part_grad.iter().map(|g| g.length_squared()).sum();
+            self.norms
+                .push((*name, (squares / part_grad.len().max(1) as f64).sqrt()));
+            for (g, p) in grad.iter_mut().zip(&part_grad) {
+                *g += *p;
+            }
         }
         terms
+    }
+
+    fn gradient_norms(&self) -> Terms {
+        self.norms.clone()
     }
 }

@@ -460,9 +460,9 @@ pub fn build_guidance(
     Ok(match (params.guidance, params.varying_width) {
         (GuidanceKind::Edges, false) => Box::new(chamfer),
         // Width follows tone: the chamfer places the line, the tone sets its width.
-        (GuidanceKind::Edges, true) => Box::new(Combined(vec![
-            Box::new(chamfer),
-            Box::new(WidthFromTone::new(target, (0.4, 2.5), 200.0)),
+        (GuidanceKind::Edges, true) => Box::new(Combined::new(vec![
+            ("edges", Box::new(chamfer)),
+            ("width", Box::new(WidthFromTone::new(target, (0.4, 2.5), 200.0))),
         ])),
         (GuidanceKind::Tone, _) => Box::new(tone),
         #[cfg(feature = "sds")]
@@ -472,12 +472,18 @@ pub fn build_guidance(
             })?;
             let model = sds::TorchScriptModel::load(&p.model, &p.prompt)
                 .map_err(|e| GenerateError::Guidance(e.to_string()))?;
-            Box::new(RasterGuidance {
+            // The edge term keeps the line on the subject (the paper's depth ControlNet does
+            // that there); the model adds what the prompt means.
+            let sds = RasterGuidance {
                 raster,
                 loss: sds::Sds::new(model, p.scale, params.seed),
                 weight: p.weight,
                 radius: 1.0,
-            })
+            };
+            Box::new(Combined::new(vec![
+                ("edges", Box::new(chamfer)),
+                ("sds", Box::new(sds)),
+            ]))
         }
     })
 }

@@ -79,6 +79,8 @@ pub struct StepReport {
     pub steps: usize,
     pub points: usize,
     pub terms: Terms,
+    /// Each guidance part's gradient size ([`Guidance::gradient_norms`]), when it has parts.
+    pub gradients: Terms,
 }
 
 impl StepReport {
@@ -231,6 +233,7 @@ pub fn optimize(
             steps: params.steps,
             points: curve.len(),
             terms,
+            gradients: guidance.gradient_norms(),
         };
         progress(&report, curve)?;
     }

@@ -100,6 +100,12 @@ impl TorchScriptModel {
             file("embeddings.npy")?,
             file("alphas_cumprod.npy")?,
         );
+        // The graph executor's optimized mode differentiates a traced graph with its own
+        // symbolic autodiff, which returns a wrongly shaped gradient through diffusers'
+        // `latent_dist.mean` (a `chunk` of the VAE's moments: "got [1, 4, 32, 32] but expected
+        // [1, 8, 32, 32]", seen on the tiny pipeline of tests/sds_pipeline.rs); the plain
+        // interpreter runs the ops eagerly with autograd's own, correct, backward.
+        tch::jit::set_graph_executor_optimize(false);
         let encoder = CModule::load_on_device(&enc, Device::Cpu).map_err(|e| bad(&enc, e))?;
         let unet = CModule::load_on_device(&unet, Device::Cpu).map_err(|e| bad(&unet, e))?;
         let embeddings = Tensor::read_npy(&emb).map_err(|e| bad(&emb, e))?;
