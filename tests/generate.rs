@@ -8,7 +8,7 @@ use glam::DVec2;
 use sld::curve::{CurveGradient, SampleBasis, Urbs};
 use sld::generate::edges::Edge;
 use sld::generate::field::Field;
-use sld::generate::guidance::{EdgeChamfer, EdgeWeights, Guidance};
+use sld::generate::guidance::{Combined, EdgeChamfer, EdgeWeights, Guidance, SampleView};
 use sld::generate::optimize::{self, OptimizeParams};
 use sld::generate::raster::{SoftRaster, tone_loss};
 use sld::generate::rng::Rng;
@@ -253,6 +253,50 @@ fn full_loss_gradient_matches_finite_differences_on_curve_parameters() {
         );
     }
     let _ = CurveGradient::zeros(&curve);
+}
+
+#[test]
+fn a_combined_guidance_sums_its_parts_and_reports_each_pull() {
+    let target = horse();
+    let weights = EdgeWeights {
+        contour: 3.0,
+        interior: 1.0,
+        line: 1.0,
+    };
+    let chamfer =
+        |weight: f64| EdgeChamfer::new(&target, weight, weight, weights, &mut Rng::new(4));
+    let samples = wavy_samples(300, 3);
+    let view = SampleView {
+        positions: &samples,
+        widths: None,
+        step: 0,
+        steps: 1,
+    };
+    let rms =
+        |g: &[DVec2]| (g.iter().map(|v| v.length_squared()).sum::<f64>() / g.len() as f64).sqrt();
+    let (mut alone, mut strong) = (vec![DVec2::ZERO; 300], vec![DVec2::ZERO; 300]);
+    chamfer(0.1).evaluate(&view, &mut alone, None);
+    chamfer(0.3).evaluate(&view, &mut strong, None);
+    let mut combined = Combined::new(vec![
+        ("weak", Box::new(chamfer(0.1))),
+        ("strong", Box::new(chamfer(0.3))),
+    ]);
+    assert!(
+        combined.gradient_norms().is_empty(),
+        "nothing measured before a step"
+    );
+    let mut sum = vec![DVec2::ZERO; 300];
+    let terms = combined.evaluate(&view, &mut sum, None);
+    assert_eq!(terms.len(), 4);
+    for ((s, a), b) in sum.iter().zip(&alone).zip(&strong) {
+        assert!((*s - (*a + *b)).length() <= 1e-12 * (1.0 + s.length()));
+    }
+    let norms = combined.gradient_norms();
+    assert_eq!(norms[0].0, "weak");
+    assert_eq!(norms[1].0, "strong");
+    assert!((norms[0].1 - rms(&alone)).abs() <= 1e-12 && norms[0].1 > 0.0);
+    // The same term at three times the weight pulls three times as hard.
+    assert!((norms[1].1 / norms[0].1 - 3.0).abs() < 1e-9, "{norms:?}");
 }
 
 #[test]

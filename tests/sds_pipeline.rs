@@ -50,7 +50,14 @@ fn exported() -> &'static (tempfile::TempDir, PathBuf, PathBuf) {
         let mut build = python();
         build
             .arg("scripts/random_sd_pipeline.py")
-            .args(["--shape", "tiny", "--seed", "7", "--reference", "fixtures/cat.png"])
+            .args([
+                "--shape",
+                "tiny",
+                "--seed",
+                "7",
+                "--reference",
+                "fixtures/cat.png",
+            ])
             .arg("--out")
             .arg(&pipeline);
         run(build, "random_sd_pipeline.py");
@@ -82,7 +89,10 @@ fn the_exported_encoder_matches_diffusers_vae_encode() {
     assert_eq!(latents.size(), vec![1, 4, 32, 32]);
     let diff = f64::try_from((&latents - &expected).abs().max()).unwrap();
     let scale = f64::try_from(expected.abs().max()).unwrap();
-    assert!(scale > 1e-3, "the reference latents are not all zero: {scale}");
+    assert!(
+        scale > 1e-3,
+        "the reference latents are not all zero: {scale}"
+    );
     assert!(diff <= 1e-4, "largest difference {diff} > 1e-4");
 }
 
@@ -155,5 +165,8 @@ fn sld_generate_runs_on_the_exported_pipeline() {
         .map(|(a, b)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt())
         .sum::<f64>()
         / with.len() as f64;
-    assert!(moved > 0.5, "SDS moved the control points {moved} px on average");
+    assert!(
+        moved > 0.5,
+        "SDS moved the control points {moved} px on average"
+    );
 }

@@ -55,6 +55,21 @@ pub enum Bench {
         #[arg(long, default_value_t = 100.0)]
         width_mm: f64,
     },
+    /// What one SDS step costs with an exported model (`scripts/export_sds.py`): the whole
+    /// step (encode, noise, the UNet on the batch of 2, the backward pass through the encoder)
+    /// and the UNet's forward pass alone, on this machine's CPU.
+    #[cfg(feature = "sds")]
+    Sds {
+        /// The exported model directory.
+        #[arg(long)]
+        sds_model: PathBuf,
+        /// The prompt it was exported for.
+        #[arg(long)]
+        prompt: String,
+        /// Steps to time.
+        #[arg(long, default_value_t = 5)]
+        steps: usize,
+    },
     /// Tour length on random uniform instances, against LKH (PyPI `elkai`) when installed.
     Tour {
         /// Instance sizes.
@@ -134,7 +149,64 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         Bench::Estimate { lines } => bench_estimate(lines),
         Bench::Stream { lines, baud } => bench_stream(lines, baud),
         Bench::Stitches { drawings, width_mm } => bench_stitches(&drawings, width_mm),
+        #[cfg(feature = "sds")]
+        Bench::Sds {
+            sds_model,
+            prompt,
+            steps,
+        } => bench_sds(&sds_model, &prompt, steps),
     }
+}
+
+#[cfg(feature = "sds")]
+fn bench_sds(dir: &std::path::Path, prompt: &str, steps: usize) -> anyhow::Result<()> {
+    use sld::generate::field::Field;
+    use sld::generate::guidance::PixelLoss;
+    use sld::generate::sds::{DiffusionModel, Sds, TorchScriptModel};
+    anyhow::ensure!(steps > 0, "--steps must be at least 1");
+    let started = Instant::now();
+    let model = TorchScriptModel::load(dir, prompt)?;
+    let load = started.elapsed().as_secs_f64();
+    // A ring of ink on the generator's 128² raster, the image every step encodes.
+    let n = 128;
+    let mut ink = Field::new(n, n);
+    for (i, v) in ink.data.iter_mut().enumerate() {
+        let p = DVec2::new((i % n) as f64, (i / n) as f64);
+        let d = p.distance(DVec2::splat(n as f64 / 2.0)) - n as f64 / 3.0;
+        *v = (-d * d / 2.0).exp();
+    }
+    let latents =
+        tch::no_grad(|| model.encode(&tch::Tensor::zeros([1, 3, 128, 128], tch::kind::FLOAT_CPU)));
+    let mut sds = Sds::new(model, 99.0, 1);
+    let mut step_secs = Vec::new();
+    let mut unet_secs = Vec::new();
+    let both = tch::Tensor::cat(&[&latents, &latents], 0);
+    for step in 0..steps {
+        let t = Instant::now();
+        let (value, _) = sds.loss(&ink, step, steps);
+        step_secs.push(t.elapsed().as_secs_f64());
+        anyhow::ensure!(value.is_finite(), "step {step}: the SDS value is {value}");
+        let t = Instant::now();
+        let _noise = tch::no_grad(|| sds.model.predict_noise(&both, 500));
+        unet_secs.push(t.elapsed().as_secs_f64());
+    }
+    step_secs.sort_by(f64::total_cmp);
+    unet_secs.sort_by(f64::total_cmp);
+    println!(
+        "| model | latents | load (s) | SDS step, median (s) | min–max (s) | UNet forward, batch 2 (s) | threads |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    println!(
+        "| {} | {:?} | {load:.1} | {:.2} | {:.2}–{:.2} | {:.2} | {} |",
+        dir.file_name().unwrap_or_default().to_string_lossy(),
+        latents.size(),
+        step_secs[steps / 2],
+        step_secs[0],
+        step_secs[steps - 1],
+        unet_secs[steps / 2],
+        tch::get_num_threads()
+    );
+    Ok(())
 }
 
 fn bench_generate(

@@ -209,10 +209,14 @@ pub struct Args {
     #[cfg(feature = "sds")]
     #[arg(long, default_value_t = 99.0)]
     sds_scale: f64,
-    /// Weight of the SDS pixel gradient.
+    /// Weight of the SDS pixel gradient (balance it by the pulls the run reports).
     #[cfg(feature = "sds")]
     #[arg(long, default_value_t = 100.0)]
     sds_weight: f64,
+    /// Scales the edge term under SDS (0: the model alone places the line).
+    #[cfg(feature = "sds")]
+    #[arg(long, default_value_t = 1.0, requires = "sds_model")]
+    edge_weight: f64,
 }
 
 impl Args {
@@ -448,6 +452,8 @@ fn params(args: &Args) -> anyhow::Result<(Source, GenerateParams)> {
             scale: args.sds_scale,
             weight: args.sds_weight,
         });
+        params.attraction *= args.edge_weight;
+        params.coverage *= args.edge_weight;
     }
     params.ends = match (&args.fixed_ends, args.horizontal_ends) {
         (Some(v), _) => Ends::Fixed {

@@ -462,7 +462,10 @@ pub fn build_guidance(
         // Width follows tone: the chamfer places the line, the tone sets its width.
         (GuidanceKind::Edges, true) => Box::new(Combined::new(vec![
             ("edges", Box::new(chamfer)),
-            ("width", Box::new(WidthFromTone::new(target, (0.4, 2.5), 200.0))),
+            (
+                "width",
+                Box::new(WidthFromTone::new(target, (0.4, 2.5), 200.0)),
+            ),
         ])),
         (GuidanceKind::Tone, _) => Box::new(tone),
         #[cfg(feature = "sds")]
