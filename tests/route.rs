@@ -48,7 +48,11 @@ fn distance_to(line: &[DVec2], q: DVec2) -> f64 {
 fn the_route_visits_every_chosen_fragment_exactly_once() {
     let target = Target::from_file(Path::new("fixtures/zebra.png"), &SubjectChoice::Auto).unwrap();
     let fragments = edge_graph::trace(&target);
-    let chosen = route::select(&fragments, 0.6, &target);
+    let chosen = route::select(
+        &fragments,
+        0.6,
+        route::route_goal(route::tsp_art_length(&target), 0.6),
+    );
     assert!(chosen.len() > 20, "{} fragments chosen", chosen.len());
     let line = route::plan(&target, &fragments, &chosen, route::RouteEnds::Free);
     let dense = quality::resample(&line, 0.5);

@@ -325,12 +325,6 @@ pub fn initialize(
 /// points every [`ROUTE_SPACING`] px as control points.
 pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs, GenerateError> {
     let fragments = edge_graph::trace(target);
-    let chosen = route::select(&fragments, detail, target);
-    if chosen.is_empty() {
-        return Err(GenerateError::Parameter(
-            "no edge fragment to draw at this --detail".into(),
-        ));
-    }
     let lead = HORIZONTAL_LEAD;
     let route_ends = match ends {
         Ends::Free => route::RouteEnds::Free,
@@ -347,7 +341,12 @@ pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs,
             }
         }
     };
-    let line = route::plan(target, &fragments, &chosen, route_ends);
+    let (chosen, line) = route::choose_and_plan(target, &fragments, detail, route_ends);
+    if chosen.is_empty() {
+        return Err(GenerateError::Parameter(
+            "no edge fragment to draw at this --detail".into(),
+        ));
+    }
     target.keep_edges(chosen.iter().map(|&i| &fragments[i]));
     let mut points = quality::resample(&line, ROUTE_SPACING);
     if let Some(&last) = line.last()

@@ -19,15 +19,15 @@ use super::imageops::dilate;
 use super::target::{CANVAS, Target};
 
 /// Which fragments the drawing keeps at `detail` ∈ [0, 1): every outline fragment, then the
-/// interior ones by their salience times their novelty — how far (up to [`NOVEL_PX`]) their
-/// points lie from the line already chosen, so the line spreads over the subject instead of
-/// doubling itself — while the total stays within the length budget ([`length_budget`]).
-/// A fragment mostly within [`PARALLEL_PX`] of the chosen line (the inside of a thick border,
-/// the second side of a stroke) is never kept. At 1 every fragment is kept.
-pub fn select(fragments: &[Fragment], detail: f64, target: &Target) -> Vec<usize> {
+/// interior ones by what they add per px they cost — their salience times their novelty (how
+/// far, up to [`NOVEL_PX`], their points lie from the line already chosen, so the line spreads
+/// over the subject instead of doubling itself) over their length plus the detour to reach
+/// them — while their total length stays within `budget` (px; see
+/// [`choose_and_plan`]). A fragment mostly within [`PARALLEL_PX`] of the chosen line (the inside
+/// of a thick border, the second side of a stroke) is never kept. At 1 every fragment is kept.
+pub fn select(fragments: &[Fragment], detail: f64, budget: f64) -> Vec<usize> {
     let detail = detail.clamp(0.0, 1.0);
     let min_salience = MIN_SALIENCE * (1.0 - detail);
-    let budget = length_budget(target, detail);
     let mut chosen: Vec<usize> = (0..fragments.len())
         .filter(|&i| fragments[i].kind == Edge::Contour)
         .collect();
@@ -36,35 +36,51 @@ pub fn select(fragments: &[Fragment], detail: f64, target: &Target) -> Vec<usize
         .flat_map(|&i| fragments[i].points.iter().copied())
         .collect();
     let mut taken = PointGrid::new(&taken_points, NOVEL_PX);
-    let novelty = |f: &Fragment, taken: &PointGrid, points: &[DVec2]| {
-        let (mut sum, mut parallel) = (0.0, 0usize);
+    let distance = |taken: &PointGrid, points: &[DVec2], q: DVec2| {
+        taken
+            .nearest(points, q)
+            .map_or(NOVEL_PX, |(_, d2)| d2.sqrt().min(NOVEL_PX))
+    };
+    // What a fragment adds per px it costs: its salience times its novelty, over its length
+    // plus the detour to reach it (twice the way from the line to where it is entered).
+    let value = |f: &Fragment, taken: &PointGrid, points: &[DVec2]| {
+        let (mut sum, mut parallel, mut nearest) = (0.0, 0usize, NOVEL_PX);
         for &q in &f.points {
-            let d = taken
-                .nearest(points, q)
-                .map_or(NOVEL_PX, |(_, d2)| d2.sqrt().min(NOVEL_PX));
+            let d = distance(taken, points, q);
             sum += d / NOVEL_PX;
             parallel += usize::from(d < PARALLEL_PX);
+            nearest = nearest.min(d);
         }
         let n = f.points.len().max(1) as f64;
         if parallel as f64 > DOUBLED * n {
-            0.0
-        } else {
-            sum / n
+            return 0.0;
         }
+        let reach = if f.closed {
+            nearest
+        } else {
+            let (a, b) = (f.points[0], f.points[f.points.len() - 1]);
+            distance(taken, points, a).min(distance(taken, points, b))
+        };
+        f.salience() * (sum / n) / (f.length + 2.0 * reach).max(1.0)
     };
     let mut used: f64 = chosen.iter().map(|&i| fragments[i].length).sum();
-    // Lazy greedy: a score only falls as the line grows, so a candidate whose fresh score
-    // still tops the stale ones is the best.
+    // Lazy greedy: a value mostly falls as the line grows (less is new), so a candidate whose
+    // fresh value still tops the stale ones is taken; the first values are upper bounds.
     let mut heap: std::collections::BinaryHeap<(Score, usize)> = (0..fragments.len())
         .filter(|&i| fragments[i].kind != Edge::Contour && fragments[i].salience() >= min_salience)
-        .map(|i| (Score(fragments[i].salience()), i))
+        .map(|i| {
+            (
+                Score(fragments[i].salience() / fragments[i].length.max(1.0)),
+                i,
+            )
+        })
         .collect();
     while let Some((Score(stale), i)) = heap.pop() {
         let f = &fragments[i];
         if used + f.length > budget {
             continue;
         }
-        let fresh = f.salience() * novelty(f, &taken, &taken_points);
+        let fresh = value(f, &taken, &taken_points);
         if fresh <= 0.0 {
             continue;
         }
@@ -106,18 +122,64 @@ const NOVEL_PX: f64 = 28.0;
 /// dropped at detail 0; the bar falls linearly to nothing at detail 1.
 const MIN_SALIENCE: f64 = 15.0;
 
-/// The length (canvas px) the chosen fragments may add up to. A sparse line is about half as
-/// long as TSP art of the same subject (Kaplan & Bosch: 1,000 stipples spread by darkness
-/// `(1 − gray)²`, relaxed by 30 Lloyd steps, one tour), so the budget is that tour's length
-/// times `detail` (half of it at the default 0.5; a share of it goes to bridges), and
-/// unlimited at 1. Estimating the tour from the inked area instead (Beardwood–Halton–
-/// Hammersley) was 15–30 % off on line art and thin legs, where a tour runs out and back.
-pub fn length_budget(target: &Target, detail: f64) -> f64 {
+/// The length (canvas px) the route — fragments and bridges — should have at `detail`. A
+/// sparse line is about half as long as TSP art of the same subject (Kaplan & Bosch: 1,000
+/// stipples spread by darkness `(1 − gray)²`, relaxed by 30 Lloyd steps, one tour), so the goal
+/// is that tour's length times `detail` times [`ROUTE_SHARE`], and unlimited at 1. Estimating
+/// the tour from the inked area instead (Beardwood–Halton–Hammersley) was 15–30 % off on line
+/// art and thin legs, where a tour runs out and back.
+pub fn route_goal(tsp_art: f64, detail: f64) -> f64 {
     if detail >= 1.0 {
         return f64::INFINITY;
     }
-    BRIDGE_SHARE * tsp_art_length(target) * detail
+    ROUTE_SHARE * tsp_art * detail
 }
+
+/// The route's length against TSP art's times `detail`: the optimizer shortens a route by
+/// 8–17 % (13 % in the median of the 15 clip-art fixtures), so a route of 0.56 TSP art at the
+/// default detail ends near 0.49 of it, just under the half a sparse line may take. At 1.06
+/// (ending near 0.46) the bicycle's recall stayed at 8.9 px and the zebra's at 10.3.
+pub const ROUTE_SHARE: f64 = 1.12;
+
+/// Chooses the fragments ([`select`]) and plans the route through them ([`plan`]) so that the
+/// route's length — fragments and the bridges between them — meets [`route_goal`]. The
+/// bridges' share is not known before the route is planned (4 % of the route on an outline
+/// with a few details, 30 % on line art of many separate strokes), so the first selection
+/// assumes [`BRIDGE_SHARE`], and each further round re-selects with the bridges the last plan
+/// measured, until the route is within [`GOAL_TOLERANCE`] of the goal or the choice stops
+/// changing. The outline is always drawn, whatever its length.
+pub fn choose_and_plan(
+    target: &Target,
+    fragments: &[Fragment],
+    detail: f64,
+    ends: RouteEnds,
+) -> (Vec<usize>, Vec<DVec2>) {
+    let goal = route_goal(tsp_art_length(target), detail);
+    let length_of = |chosen: &[usize]| chosen.iter().map(|&i| fragments[i].length).sum::<f64>();
+    let mut chosen = select(fragments, detail, (1.0 - BRIDGE_SHARE) * goal);
+    let mut line = plan(target, fragments, &chosen, ends);
+    for _ in 0..REPLAN_ROUNDS {
+        let length = crate::curve::polyline_length(&line);
+        if !goal.is_finite() || (length - goal).abs() <= GOAL_TOLERANCE * goal {
+            break;
+        }
+        let bridges = (length - length_of(&chosen)).max(0.0);
+        let again = select(fragments, detail, goal - bridges);
+        if again == chosen {
+            break;
+        }
+        chosen = again;
+        line = plan(target, fragments, &chosen, ends);
+    }
+    (chosen, line)
+}
+
+/// The bridges' assumed share of the route before one has been planned.
+const BRIDGE_SHARE: f64 = 0.15;
+/// How near (share of the goal) a route's length must come to it.
+const GOAL_TOLERANCE: f64 = 0.02;
+/// Re-selections after the first plan.
+const REPLAN_ROUNDS: usize = 3;
 
 /// Length (canvas px) of a TSP-art tour of the subject, with its own fixed seed so that it
 /// does not depend on `--seed`.
@@ -136,9 +198,6 @@ pub fn tsp_art_length(target: &Target) -> f64 {
 }
 
 const TSP_ART_SEED: u64 = 0x5EED;
-
-/// The part of the length budget left to fragments; bridges take the rest.
-const BRIDGE_SHARE: f64 = 0.85;
 
 /// A fragment with more than [`DOUBLED`] of its points within this distance (px) of the
 /// chosen line runs alongside it.
