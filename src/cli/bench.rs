@@ -89,6 +89,9 @@ pub struct GenerateKnobs {
     shortening: Option<f64>,
     #[arg(long)]
     bending: Option<f64>,
+    /// Another seed than `sld generate`'s default, to see how much a verdict owes to one run.
+    #[arg(long)]
+    seed: Option<u64>,
     /// Diagnostic: give the generator the grading subject as its `--mask` (what the line would
     /// score with a perfect segmentation; not a verdict on the generator).
     #[arg(long)]
@@ -122,6 +125,9 @@ impl GenerateKnobs {
         }
         if let Some(b) = self.bending {
             p.optimize.bending = b;
+        }
+        if let Some(seed) = self.seed {
+            p.seed = seed;
         }
         let mask = sld::generate::grade::mask_path(image);
         if self.ideal_subject && mask.exists() {
