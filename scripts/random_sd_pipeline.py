@@ -11,9 +11,10 @@ directory it writes is what `StableDiffusionPipeline.from_pretrained` reads, so
     python scripts/random_sd_pipeline.py --shape sd15 --out sd15-shape  # SD 1.5's real UNet
 
 `tiny`: a 2-level UNet (32/64 channels, 32-px latents), a 2-level VAE (64-px images), a
-2-layer text encoder of width 32 — seconds to build and to step on a CPU. `sd15`: the UNet,
-VAE and text encoder of Stable Diffusion 1.5 at their real sizes (860 M, 84 M and 123 M
-parameters; 64² latents from 512² images), to measure what one step really costs.
+2-layer text encoder of width 32 — seconds to build and to step on a CPU. `sd15`: the UNet and
+VAE of Stable Diffusion 1.5 at their real sizes (860 M and 84 M parameters; 64² latents from
+512² images) and its text encoder's 12 layers (85 M parameters: the vocabulary is the 54
+letters here, not CLIP's 49,408), to measure what one step really costs.
 
 With `--reference IMAGE.png` it also writes, beside the pipeline, `reference-image.npy` (the
 image as the encoder's input, [1, 3, S, S] in [-1, 1] at the model's resolution S) and
@@ -43,85 +44,76 @@ def write_tokenizer(directory):
     return tokenizer
 
 
-def components(shape, vocab_size):
-    from diffusers import AutoencoderKL, UNet2DConditionModel
-    from transformers import CLIPTextConfig, CLIPTextModel
+# What both shapes share: SD 1.x's 4-channel latents, CLIP's 77 positions, groups of 32.
+UNET = dict(in_channels=4, out_channels=4, attention_head_dim=8, norm_num_groups=32)
+VAE = dict(in_channels=3, out_channels=3, latent_channels=4, norm_num_groups=32)
+TEXT = dict(max_position_embeddings=77)
 
-    # The tokenizer's <|startoftext|> and <|endoftext|> are its last two entries.
-    special = {
-        "bos_token_id": vocab_size - 2,
-        "eos_token_id": vocab_size - 1,
-        "pad_token_id": vocab_size - 1,
-    }
-
-    if shape == "tiny":
-        unet = UNet2DConditionModel(
+SHAPES = {
+    "tiny": {
+        "unet": dict(
             sample_size=32,
-            in_channels=4,
-            out_channels=4,
             layers_per_block=1,
             block_out_channels=(32, 64),
             down_block_types=("CrossAttnDownBlock2D", "DownBlock2D"),
             up_block_types=("UpBlock2D", "CrossAttnUpBlock2D"),
             cross_attention_dim=32,
-            attention_head_dim=8,
-            norm_num_groups=32,
-        )
-        vae = AutoencoderKL(
-            in_channels=3,
-            out_channels=3,
+        ),
+        "vae": dict(
             block_out_channels=(32, 64),
             down_block_types=("DownEncoderBlock2D",) * 2,
             up_block_types=("UpDecoderBlock2D",) * 2,
-            latent_channels=4,
-            norm_num_groups=32,
             sample_size=64,
-        )
-        text = CLIPTextConfig(
-            vocab_size=vocab_size,
-            hidden_size=32,
-            intermediate_size=37,
-            num_attention_heads=4,
-            num_hidden_layers=2,
-            max_position_embeddings=77,
-            **special,
-        )
-    else:
-        # Stable Diffusion 1.5's configs (unet/config.json, vae/config.json,
-        # text_encoder/config.json of the published pipeline), written out.
-        unet = UNet2DConditionModel(
+        ),
+        "text": dict(
+            hidden_size=32, intermediate_size=37, num_attention_heads=4, num_hidden_layers=2
+        ),
+    },
+    # Stable Diffusion 1.5's configs (unet/config.json, vae/config.json,
+    # text_encoder/config.json of the published pipeline), written out.
+    "sd15": {
+        "unet": dict(
             sample_size=64,
-            in_channels=4,
-            out_channels=4,
             layers_per_block=2,
             block_out_channels=(320, 640, 1280, 1280),
             down_block_types=("CrossAttnDownBlock2D",) * 3 + ("DownBlock2D",),
             up_block_types=("UpBlock2D",) + ("CrossAttnUpBlock2D",) * 3,
             cross_attention_dim=768,
-            attention_head_dim=8,
-            norm_num_groups=32,
-        )
-        vae = AutoencoderKL(
-            in_channels=3,
-            out_channels=3,
+        ),
+        "vae": dict(
             block_out_channels=(128, 256, 512, 512),
             down_block_types=("DownEncoderBlock2D",) * 4,
             up_block_types=("UpDecoderBlock2D",) * 4,
-            latent_channels=4,
             layers_per_block=2,
-            norm_num_groups=32,
             sample_size=512,
-        )
-        text = CLIPTextConfig(
-            vocab_size=vocab_size,
+        ),
+        "text": dict(
             hidden_size=768,
             intermediate_size=3072,
             num_attention_heads=12,
             num_hidden_layers=12,
-            max_position_embeddings=77,
             hidden_act="quick_gelu",
-            **special,
-        )
+        ),
+    },
+}
+
+
+def components(shape, vocab_size):
+    from diffusers import AutoencoderKL, UNet2DConditionModel
+    from transformers import CLIPTextConfig, CLIPTextModel
+
+    config = SHAPES[shape]
+    # The tokenizer's <|startoftext|> and <|endoftext|> are its last two entries.
+    text = CLIPTextConfig(
+        vocab_size=vocab_size,
+        bos_token_id=vocab_size - 2,
+        eos_token_id=vocab_size - 1,
+        pad_token_id=vocab_size - 1,
+        **TEXT,
+        **config["text"],
+    )
+    unet = UNet2DConditionModel(**UNET, **config["unet"])
+    vae = AutoencoderKL(**VAE, **config["vae"])
     return unet.eval(), vae.eval(), CLIPTextModel(text).eval()
 
 
@@ -141,7 +133,7 @@ def reference(pipe, image_path, out):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--shape", choices=["tiny", "sd15"], default="tiny")
+    parser.add_argument("--shape", choices=list(SHAPES), default="tiny")
     parser.add_argument("--out", required=True, type=pathlib.Path)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reference", type=pathlib.Path, help="an image to encode with diffusers")

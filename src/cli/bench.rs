@@ -181,8 +181,12 @@ fn bench_sds(dir: &std::path::Path, prompt: &str, steps: usize) -> anyhow::Resul
         let d = p.distance(DVec2::splat(n as f64 / 2.0)) - n as f64 / 3.0;
         *v = (-d * d / 2.0).exp();
     }
-    let latents =
-        tch::no_grad(|| model.encode(&tch::Tensor::zeros([1, 3, 128, 128], tch::kind::FLOAT_CPU)));
+    let latents = tch::no_grad(|| {
+        model.encode(&tch::Tensor::zeros(
+            [1, 3, n as i64, n as i64],
+            tch::kind::FLOAT_CPU,
+        ))
+    });
     let mut sds = Sds::new(model, 99.0, 1);
     let mut step_secs = Vec::new();
     let mut unet_secs = Vec::new();

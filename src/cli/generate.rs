@@ -300,21 +300,23 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
 /// user can balance a combined guidance's weights (`--sds-weight` against the edge term).
 #[derive(Default)]
 struct Pulls {
-    /// Name, sum over steps, steps.
-    sums: Vec<(&'static str, f64, usize)>,
+    /// Each part's name and its sum over the steps (every step reports every part).
+    sums: Vec<(&'static str, f64)>,
+    steps: usize,
 }
 
 impl Pulls {
     fn add(&mut self, gradients: &[(&'static str, f64)]) {
-        for &(name, value) in gradients {
-            match self.sums.iter_mut().find(|(n, _, _)| *n == name) {
-                Some((_, sum, count)) => {
-                    *sum += value;
-                    *count += 1;
-                }
-                None => self.sums.push((name, value, 1)),
-            }
+        if gradients.is_empty() {
+            return;
         }
+        if self.sums.is_empty() {
+            self.sums = gradients.iter().map(|&(name, _)| (name, 0.0)).collect();
+        }
+        for ((_, sum), (_, value)) in self.sums.iter_mut().zip(gradients) {
+            *sum += value;
+        }
+        self.steps += 1;
     }
 
     /// The progress line's part: `|∇| edges 0.31 sds 0.052`.
@@ -331,22 +333,26 @@ impl Pulls {
 
     /// One line with each part's mean gradient size and each one's ratio to the first part.
     fn summary(&self) -> Option<String> {
-        let (first, first_sum, first_count) = *self.sums.first()?;
-        let first_mean = first_sum / first_count as f64;
+        let steps = self.steps as f64;
+        let (first, first_sum) = *self.sums.first()?;
         let parts: Vec<String> = self
             .sums
             .iter()
-            .map(|&(name, sum, count)| {
-                let mean = sum / count as f64;
+            .map(|&(name, sum)| {
                 if name == first {
-                    format!("{name} {mean:.4}")
+                    format!("{name} {:.4}", sum / steps)
                 } else {
-                    format!("{name} {mean:.4} ({:.3}× {first})", mean / first_mean)
+                    format!(
+                        "{name} {:.4} ({:.3}× {first})",
+                        sum / steps,
+                        sum / first_sum
+                    )
                 }
             })
             .collect();
         Some(format!(
-            "guidance gradient per sample (RMS, mean of {first_count} steps): {}",
+            "guidance gradient per sample (RMS, mean of {} steps): {}",
+            self.steps,
             parts.join(", ")
         ))
     }
