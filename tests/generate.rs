@@ -318,7 +318,8 @@ fn targets_come_from_alpha_or_segmentation() {
     let width = xs.iter().max().unwrap() - xs.iter().min().unwrap() + 1;
     assert!((width as f64 - 384.0).abs() <= 3.0, "width {width}");
 
-    // A photo: the subject is most of the frame and centred, not a patch of fur.
+    // A photo: the subject is the face — both eyes and the nose inside, a quarter of the
+    // frame or more — not a patch of fur.
     let c = Target::from_file(Path::new("fixtures/chelsea.png"), &SubjectChoice::Auto).unwrap();
     assert_eq!(c.method, SubjectMethod::ColourModel);
     let src_area: f64 = {
@@ -326,9 +327,21 @@ fn targets_come_from_alpha_or_segmentation() {
         c.mask_area() as f64 * f.scale * f.scale / (f.width as f64 * f.height as f64)
     };
     assert!(
-        src_area > 0.4,
+        src_area > 0.25,
         "chelsea subject covers {src_area} of the photo"
     );
+    let inside = |x: f64, y: f64| {
+        let at = (DVec2::new(x, y) - DVec2::from(c.frame.offset)) / c.frame.scale;
+        let (px, py) = (at.x.round() as usize, at.y.round() as usize);
+        px < 512 && py < 512 && c.mask[py * 512 + px]
+    };
+    for (feature, x, y) in [
+        ("left eye", 170.0, 112.0),
+        ("right eye", 318.0, 135.0),
+        ("nose", 255.0, 185.0),
+    ] {
+        assert!(inside(x, y), "chelsea's {feature} is not in the subject");
+    }
     // The eyes are outlined: many edge pixels lie within the eye's radius (about 35 px in
     // the photo) of each eye's centre.
     let edges_near = |x: f64, y: f64| {

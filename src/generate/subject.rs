@@ -2,19 +2,23 @@
 //!
 //! In order of preference: the alpha channel; a threshold (Otsu's) on each pixel's colour
 //! distance to the border's colour, when the border is one flat colour (clip art, scans,
-//! silhouettes); or, for photos whose border is not one colour, an iterated two-colour-model
-//! segmentation in the manner of GrabCut (border pixels seed the background model, everything
-//! else the subject's, and each pass relabels pixels by the smoothed log-likelihood ratio),
-//! seeded by the whole border band, by its out-of-focus part only, and by what the border
-//! reaches without crossing a colour barrier, the labelling most like one object kept.
+//! silhouettes); or, for photos whose border is not one colour, GrabCut (Rother et al.
+//! 2004): colour mixtures for subject and background ([`super::gmm`]) refitted around
+//! minimum cuts of their log-likelihoods plus a contrast-sensitive boundary price
+//! ([`super::mincut`]), seeded by the whole border band, by its out-of-focus part only, and by
+//! what the border reaches without crossing a colour barrier, the labelling most like one
+//! object kept, then its thin parts restored at twice the working size.
 
 use std::path::{Path, PathBuf};
 
 use glam::DVec2;
 use image::{GrayImage, Luma, RgbaImage};
+use imageproc::distance_transform::Norm;
 
 use super::field::Field;
+use super::gmm::Gmm;
 use super::imageops::{components, from_gray};
+use super::mincut::GridCut;
 
 /// How the subject was separated from its background.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -240,11 +244,11 @@ fn median_colour(pixels: &[[f64; 3]]) -> [f64; 3] {
     out
 }
 
-/// Two colour histograms (8 levels per channel), the background seeded by border pixels and
-/// kept as background, the subject by the rest; eight passes of relabelling by the
-/// log-likelihood ratio smoothed over 2 % of the image (the smoothing stands in for GrabCut's
-/// pairwise term), at a working size of at most 200 pixels. Three seedings are tried — the
-/// whole border band 6 % wide, only its out-of-focus part (see [`blurry_seeds`]), and the
+/// GrabCut at a working size of at most 200 pixels: colour mixtures for the subject and the
+/// background ([`Gmm`]), refitted after each minimum cut of their log-likelihoods plus a
+/// boundary price that is high between pixels of like colour ([`GridCut`]), until the
+/// labelling settles. Three seedings are tried, each holding its seeds as background —
+/// the whole border band 6 % wide, only its out-of-focus part (see [`blurry_seeds`]), and the
 /// background by barrier ([`background_by_barrier`]) — besides that barrier's own labelling,
 /// and the one most like an object ([`objectness`]) wins.
 fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
@@ -255,31 +259,16 @@ fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
         ((h as f64 / shrink) as u32).max(8),
     );
     let small = image::imageops::resize(image, sw, sh, image::imageops::FilterType::Triangle);
-    let bins: Vec<usize> = small
-        .pixels()
-        .map(|p| {
-            ((p.0[0] as usize >> 5) << 6) | ((p.0[1] as usize >> 5) << 3) | (p.0[2] as usize >> 5)
-        })
-        .collect();
-    let band = ((sw.min(sh) as f64) * 0.06).ceil() as u32;
-    let band: Vec<bool> = (0..bins.len())
-        .map(|i| {
-            let (x, y) = (i as u32 % sw, i as u32 / sw);
-            x < band || y < band || x >= sw - band || y >= sh - band
-        })
-        .collect();
-    let sigma = 0.02 * sw.max(sh) as f64;
+    let colours: Vec<[f64; 3]> = small.pixels().map(|p| rgb(p.0)).collect();
+    let boundary = BoundaryPrices::new(&colours, sw as usize, sh as usize);
+    let band = border_band(sw, sh);
     let label = |seeds: &[bool]| {
         let mut subject: Vec<bool> = seeds.iter().map(|s| !s).collect();
-        for _ in 0..8 {
-            let smooth = likelihood_ratio(&bins, &subject, sw, sh).blur(sigma);
-            let next: Vec<bool> = (0..bins.len())
-                .map(|i| !seeds[i] && smooth.data[i] > 0.0)
-                .collect();
-            if next == subject {
-                break;
+        for _ in 0..GRABCUT_ROUNDS {
+            match boundary.cut(&colours, &subject, Some(seeds)) {
+                Some(next) if next != subject => subject = next,
+                _ => break,
             }
-            subject = next;
         }
         let contrast = outline_contrast(&small, &subject);
         (subject, contrast)
@@ -299,16 +288,24 @@ fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     }
     // The seeds only start the background model: a subject that runs off the photo's edge
     // keeps its pixels there (the contour along the frame is dropped from the edges later).
-    let smooth = likelihood_ratio(&bins, &subject, sw, sh).blur(sigma);
-    let small_mask = GrayImage::from_fn(sw, sh, |x, y| {
-        let i = (y * sw + x) as usize;
-        Luma([if subject[i] || smooth.data[i] > 0.0 {
+    // What a cut without seeds adds is taken only inside the band and only where it joins
+    // the subject: elsewhere the seeds were right.
+    let subject = match boundary.cut(&colours, &subject, None) {
+        Some(free) => {
+            let may_join: Vec<bool> = (0..subject.len()).map(|i| free[i] && band[i]).collect();
+            grow_into(&subject, &may_join, sw as usize, sh as usize)
+        }
+        None => subject,
+    };
+    let (fine_size, fine) = thin_parts_restored(image, &subject, (sw, sh));
+    let fine_mask = GrayImage::from_fn(fine_size.0, fine_size.1, |x, y| {
+        Luma([if fine[(y * fine_size.0 + x) as usize] {
             255
         } else {
             0
         }])
     });
-    let mask = image::imageops::resize(&small_mask, w, h, image::imageops::FilterType::Triangle)
+    let mask = image::imageops::resize(&fine_mask, w, h, image::imageops::FilterType::Triangle)
         .pixels()
         .map(|p| p.0[0])
         .collect::<Vec<u8>>()
@@ -321,6 +318,187 @@ fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
             m
         });
     Some(mask)
+}
+
+/// The working size's subject at twice that size, with the thin parts the working size could
+/// not hold (a tripod's legs, a perch's bars: one or two pixels wide there): one more cut,
+/// without seeds, at up to 400 pixels, of which only what is thin (gone after an opening of
+/// 5 × 5 pixels), away from the border band and joined to the subject is added. Thick
+/// additions are left out: at the working size the same colour models already judged them.
+fn thin_parts_restored(
+    image: &RgbaImage,
+    subject: &[bool],
+    (sw, sh): (u32, u32),
+) -> ((u32, u32), Vec<bool>) {
+    let (w, h) = image.dimensions();
+    let shrink = (w.max(h) as f64 / 400.0).max(1.0);
+    let (fw, fh) = (
+        ((w as f64 / shrink) as u32).max(8),
+        ((h as f64 / shrink) as u32).max(8),
+    );
+    let coarse = GrayImage::from_fn(sw, sh, |x, y| {
+        Luma([if subject[(y * sw + x) as usize] {
+            255
+        } else {
+            0
+        }])
+    });
+    let coarse: Vec<bool> =
+        image::imageops::resize(&coarse, fw, fh, image::imageops::FilterType::Triangle)
+            .pixels()
+            .map(|p| p.0[0] >= 128)
+            .collect();
+    let fine = image::imageops::resize(image, fw, fh, image::imageops::FilterType::Triangle);
+    let colours: Vec<[f64; 3]> = fine.pixels().map(|p| rgb(p.0)).collect();
+    let Some(free) =
+        BoundaryPrices::new(&colours, fw as usize, fh as usize).cut(&colours, &coarse, None)
+    else {
+        return ((fw, fh), coarse);
+    };
+    let added = GrayImage::from_fn(fw, fh, |x, y| {
+        let i = (y * fw + x) as usize;
+        Luma([if free[i] && !coarse[i] { 255 } else { 0 }])
+    });
+    let thick = imageproc::morphology::open(&added, Norm::LInf, 2);
+    let band = border_band(fw, fh);
+    let thin: Vec<bool> = (0..free.len())
+        .map(|i| {
+            let (x, y) = (i as u32 % fw, i as u32 / fw);
+            free[i] && !band[i] && thick.get_pixel(x, y).0[0] == 0
+        })
+        .collect();
+    (
+        (fw, fh),
+        grow_into(&coarse, &thin, fw as usize, fh as usize),
+    )
+}
+
+/// The pixels of a band 6 % of the shorter side wide around a `w × h` image.
+fn border_band(w: u32, h: u32) -> Vec<bool> {
+    let band = ((w.min(h) as f64) * 0.06).ceil() as u32;
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            x < band || y < band || x >= w - band || y >= h - band
+        })
+        .collect()
+}
+
+/// `subject` together with the pixels of `may_join` that it reaches through them
+/// (4-connected).
+fn grow_into(subject: &[bool], may_join: &[bool], width: usize, height: usize) -> Vec<bool> {
+    let mut grown = subject.to_vec();
+    let mut stack: Vec<usize> = (0..subject.len()).filter(|&i| subject[i]).collect();
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % width, i / width);
+        let neighbours = [
+            (x > 0).then(|| i - 1),
+            (x + 1 < width).then(|| i + 1),
+            (y > 0).then(|| i - width),
+            (y + 1 < height).then(|| i + width),
+        ];
+        for j in neighbours.into_iter().flatten() {
+            if may_join[j] && !grown[j] {
+                grown[j] = true;
+                stack.push(j);
+            }
+        }
+    }
+    grown
+}
+
+/// Most refits of GrabCut's colour models per seeding (it settles in 3–6).
+const GRABCUT_ROUNDS: usize = 5;
+/// GrabCut's weight of a boundary between two pixels of the same colour, against the data
+/// terms' log-likelihoods (Rother et al.'s 50).
+const BOUNDARY_WEIGHT: f64 = 50.0;
+
+/// The price of a boundary between each pixel and its right and lower neighbours:
+/// `BOUNDARY_WEIGHT · exp(−β ‖Δc‖²)`, β the inverse of twice the mean ‖Δc‖² (so the price
+/// adapts to the image's contrast).
+struct BoundaryPrices {
+    width: usize,
+    height: usize,
+    right: Vec<f64>,
+    down: Vec<f64>,
+}
+
+impl BoundaryPrices {
+    fn new(colours: &[[f64; 3]], width: usize, height: usize) -> Self {
+        let step = |i: usize, j: usize| colour_distance(colours[i], colours[j]).powi(2);
+        let n = width * height;
+        let pairs = |offset: usize, valid: &dyn Fn(usize) -> bool| -> Vec<Option<f64>> {
+            (0..n)
+                .map(|i| valid(i).then(|| step(i, i + offset)))
+                .collect()
+        };
+        let right = pairs(1, &|i| i % width + 1 < width);
+        let down = pairs(width, &|i| i + width < n);
+        let all: Vec<f64> = right.iter().chain(&down).flatten().copied().collect();
+        let mean = all.iter().sum::<f64>() / all.len().max(1) as f64;
+        let beta = 1.0 / (2.0 * mean).max(1e-9);
+        let price = |d: &Option<f64>| d.map_or(0.0, |d| BOUNDARY_WEIGHT * (-beta * d).exp());
+        BoundaryPrices {
+            width,
+            height,
+            right: right.iter().map(price).collect(),
+            down: down.iter().map(price).collect(),
+        }
+    }
+
+    /// One GrabCut step: colour models fitted to `subject` and the rest, then the minimum cut
+    /// (the `fixed` pixels held as background); `None` when either side is empty.
+    fn cut(
+        &self,
+        colours: &[[f64; 3]],
+        subject: &[bool],
+        fixed: Option<&[bool]>,
+    ) -> Option<Vec<bool>> {
+        let side = |want: bool| -> Vec<[f64; 3]> {
+            colours
+                .iter()
+                .zip(subject)
+                .filter(|(_, s)| **s == want)
+                .map(|(c, _)| *c)
+                .collect()
+        };
+        let (inside, outside) = (Gmm::fit(&side(true))?, Gmm::fit(&side(false))?);
+
+        // Source = subject: its link is the price of calling the pixel background.
+        let held = |i: usize| fixed.is_some_and(|f| f[i]);
+        let source: Vec<f64> = (0..colours.len())
+            .map(|i| {
+                if held(i) {
+                    0.0
+                } else {
+                    -outside.log_density(colours[i])
+                }
+            })
+            .collect();
+        let sink: Vec<f64> = (0..colours.len())
+            .map(|i| {
+                if held(i) {
+                    1e9
+                } else {
+                    -inside.log_density(colours[i])
+                }
+            })
+            .collect();
+        // Log-densities can be of either sign; a constant per pixel does not move the cut.
+        let floor = source.iter().chain(&sink).copied().fold(0.0, f64::min);
+        let lift = |v: &Vec<f64>| v.iter().map(|x| x - floor).collect::<Vec<f64>>();
+        Some(
+            GridCut::new(
+                self.width,
+                self.height,
+                &lift(&source),
+                &lift(&sink),
+                &self.right,
+                &self.down,
+            )
+            .source_side(),
+        )
+    }
 }
 
 /// How much a labelling looks like one object in front of a background: the colour step
@@ -479,21 +657,6 @@ fn outline_contrast(small: &RgbaImage, subject: &[bool]) -> f64 {
     if count == 0 { 0.0 } else { sum / count as f64 }
 }
 
-/// Per-pixel log-likelihood ratio of subject vs background under colour histograms of the
-/// current labelling (with one pseudo-count per bin).
-fn likelihood_ratio(bins: &[usize], subject: &[bool], w: u32, h: u32) -> Field {
-    let mut hist = [[1.0f64; 512]; 2];
-    for (i, &b) in bins.iter().enumerate() {
-        hist[usize::from(subject[i])][b] += 1.0;
-    }
-    let totals = [hist[0].iter().sum::<f64>(), hist[1].iter().sum::<f64>()];
-    let mut ratio = Field::new(w as usize, h as usize);
-    for (i, &b) in bins.iter().enumerate() {
-        ratio.data[i] = (hist[1][b] / totals[1]).ln() - (hist[0][b] / totals[0]).ln();
-    }
-    ratio
-}
-
 /// Fills every background region that does not touch the image border.
 pub fn fill_holes(mask: &GrayImage) -> GrayImage {
     let (w, h) = mask.dimensions();
@@ -564,6 +727,93 @@ mod tests {
             };
             image::Rgba([v, v, v, 255])
         })
+    }
+
+    /// A photo-like scene: a noisy two-tone background, a red disc, and a red pole 4 px wide
+    /// (one pixel and a third at the working size) running from the disc towards the bottom.
+    fn disc_on_a_pole() -> (RgbaImage, impl Fn(u32, u32) -> Option<bool>) {
+        let mut rng = super::super::rng::Rng::new(8);
+        let disc = |x: u32, y: u32| (x as f64 - 300.0).hypot(y as f64 - 170.0) < 100.0;
+        let pole = |x: u32, y: u32| (298..302).contains(&x) && (270..370).contains(&y);
+        let image = RgbaImage::from_fn(600, 400, |x, y| {
+            let mut noise = || 30.0 * (rng.uniform() - 0.5);
+            let c = if disc(x, y) || pole(x, y) {
+                [190.0, 50.0, 40.0]
+            } else if y < 250 {
+                [120.0, 150.0, 200.0]
+            } else {
+                [110.0, 160.0, 90.0]
+            };
+            let [r, g, b] = c.map(|v: f64| (v + noise()).clamp(0.0, 255.0) as u8);
+            image::Rgba([r, g, b, 255])
+        });
+        // What each pixel should be: subject, background, or (near an outline) either.
+        let truth = move |x: u32, y: u32| {
+            let near = (x as f64 - 300.0).hypot(y as f64 - 170.0);
+            if (near - 100.0).abs() < 4.0
+                || ((294..306).contains(&x) && (266..374).contains(&y) && !pole(x, y))
+            {
+                None
+            } else {
+                Some(disc(x, y) || pole(x, y))
+            }
+        };
+        (image, truth)
+    }
+
+    #[test]
+    fn grabcut_finds_the_subject_and_keeps_its_thin_parts() {
+        let (image, truth) = disc_on_a_pole();
+        let mask = colour_model_mask(&image).expect("a subject");
+        let (mut wrong, mut judged, mut pole_kept, mut pole) = (0, 0, 0, 0);
+        for (x, y, p) in mask.enumerate_pixels() {
+            let on = p.0[0] > 0;
+            if let Some(want) = truth(x, y) {
+                judged += 1;
+                wrong += usize::from(on != want);
+            }
+            if (298..302).contains(&x) && (280..360).contains(&y) {
+                pole += 1;
+                pole_kept += usize::from(on);
+            }
+        }
+        assert!(
+            wrong * 100 < judged,
+            "{wrong} of {judged} pixels mislabelled"
+        );
+        assert!(
+            pole_kept * 10 >= pole * 9,
+            "pole {pole_kept} of {pole} pixels kept"
+        );
+    }
+
+    #[test]
+    fn only_thin_parts_are_restored_at_the_finer_size() {
+        let (image, _) = disc_on_a_pole();
+        // Red paint beside the disc, thick: 40 × 40 px joined to it.
+        let mut image = image;
+        for y in 150..190 {
+            for x in 395..435 {
+                image.put_pixel(x, y, image::Rgba([190, 50, 40, 255]));
+            }
+        }
+        // The working size's subject: the disc alone (200 × 133 px, a third of the size).
+        let (sw, sh) = (200, 133);
+        let coarse: Vec<bool> = (0..sw * sh)
+            .map(|i| {
+                let (x, y) = ((i % sw) as f64 * 3.0 + 1.5, (i / sw) as f64 * 3.0 + 1.5);
+                (x - 300.0).hypot(y - 170.0) < 100.0
+            })
+            .collect();
+        let ((fw, fh), fine) = thin_parts_restored(&image, &coarse, (sw, sh));
+        let at = |x: u32, y: u32| fine[(y * fh / 400 * fw + x * fw / 600) as usize];
+        let pole = (280..360).filter(|&y| at(300, y)).count();
+        assert!(pole >= 72, "{pole} of 80 rows of the pole restored");
+        assert!(!at(420, 170), "the thick paint is not added");
+        assert!(
+            at(300, 170) && !at(100, 100),
+            "the disc stays, the background stays out"
+        );
     }
 
     #[test]
