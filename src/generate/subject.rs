@@ -503,8 +503,9 @@ impl BoundaryPrices {
 
 /// How much a labelling looks like one object in front of a background: the colour step
 /// across its outline, less for every part of the image's border it covers (a background
-/// runs off the frame; a subject mostly does not), for its distance from the centre, and for
-/// covering more than 60 % of the image.
+/// runs off the frame; a subject mostly does not), for its distance from the centre, for
+/// covering more than 60 % of the image, and for covering little of it (see
+/// [`SIZE_EXPONENT`]).
 fn objectness(subject: &[bool], contrast: f64, w: u32, h: u32) -> f64 {
     let (w, h) = (w as usize, h as usize);
     let on_border = (0..w * h)
@@ -531,10 +532,18 @@ fn objectness(subject: &[bool], contrast: f64, w: u32, h: u32) -> f64 {
     let size = if share > 0.6 {
         (1.0 - share) / 0.4
     } else {
-        1.0
+        (share / 0.6).powf(SIZE_EXPONENT)
     };
     contrast * (1.0 - touched) * centred * size
 }
+
+/// Below 60 % of the image, a labelling's objectness grows with this power of its share: a
+/// small patch of strong contrast (a camera's lens, a bird's head) is a detail of the subject,
+/// not the subject. Without it the choice flipped between the whole and such a patch when
+/// the working size moved by 10 % (camera.png at 180 px, coffee.png at 220, eagle.png at
+/// 240); with it each photo's mask keeps its IoU with the checked mask within 0.05 from 180 to
+/// 240 px, but the eagle's (0.45 → 0.30 at 240, its perch's grass) and the camera's at 160.
+const SIZE_EXPONENT: f64 = 0.25;
 
 /// Background seeds by salience: the pixels an image's border reaches without crossing a
 /// strong colour barrier. The minimum barrier distance of a pixel to the `sources` (the
@@ -814,6 +823,25 @@ mod tests {
             at(300, 170) && !at(100, 100),
             "the disc stays, the background stays out"
         );
+    }
+
+    #[test]
+    fn a_small_patch_of_contrast_is_a_detail_not_the_subject() {
+        // Two centred squares of equal outline contrast: 5 % and 40 % of the image.
+        let (w, h) = (100u32, 100u32);
+        let square = |half: f64| -> Vec<bool> {
+            (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as f64 - 49.5, (i / w) as f64 - 49.5);
+                    x.abs() < half && y.abs() < half
+                })
+                .collect()
+        };
+        let (patch, whole) = (square(11.2), square(31.6));
+        assert!(objectness(&whole, 100.0, w, h) > objectness(&patch, 100.0, w, h));
+        // Past 60 % of the image a labelling is more likely the background.
+        let most = square(48.0);
+        assert!(objectness(&whole, 100.0, w, h) > objectness(&most, 100.0, w, h));
     }
 
     #[test]
