@@ -7,7 +7,7 @@ use std::path::Path;
 use glam::DVec2;
 use image::{Rgba, RgbaImage};
 use sld::drawing::sheet::{self, Tile};
-use sld::generate::grade::{Grade, GradeError, Grader, failures, mask_path};
+use sld::generate::grade::{Grade, GradeError, Grader, failures, mask_iou, mask_path};
 
 /// A black disc of radius 100 at (150, 150) on a transparent 300 × 300 image.
 fn disc() -> RgbaImage {
@@ -182,4 +182,51 @@ fn the_contact_sheet_is_written_and_reads_back() {
         })
     };
     assert!(reddish(200, 0) && !reddish(0, 0));
+}
+
+#[test]
+fn masks_are_compared_by_intersection_over_union() {
+    let square = |x0: u32, x1: u32| {
+        image::GrayImage::from_fn(10, 10, |x, _| {
+            image::Luma([if (x0..x1).contains(&x) { 255 } else { 0 }])
+        })
+    };
+    // Columns 0–5 against 3–8: 3 shared of 9.
+    assert!((mask_iou(&square(0, 6), &square(3, 9)) - 3.0 / 9.0).abs() < 1e-12);
+    assert_eq!(mask_iou(&square(2, 7), &square(2, 7)), 1.0);
+    assert_eq!(mask_iou(&square(0, 3), &square(5, 9)), 0.0);
+}
+
+#[test]
+fn sld_bench_subject_scores_the_photo_segmentation() {
+    // The horse has no alpha: it is segmented, against its checked mask, in four framings.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sld"))
+        .args([
+            "bench",
+            "subject",
+            "fixtures/horse.png",
+            "fixtures/dolphin.png",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let row = text
+        .lines()
+        .find(|l| l.starts_with("| horse.png"))
+        .expect("a row for the horse");
+    let ious: Vec<f64> = row
+        .split('|')
+        .skip(4)
+        .filter_map(|c| c.trim().parse().ok())
+        .collect();
+    assert_eq!(ious.len(), 4, "{row}");
+    assert!(ious[0] > 0.95, "{row}");
+    // The dolphin's alpha is its subject: nothing to score.
+    assert!(!text.contains("dolphin.png"));
+    assert!(text.contains("over 4 segmentations"));
 }

@@ -23,6 +23,14 @@ pub enum Bench {
         #[command(flatten)]
         knobs: GenerateKnobs,
     },
+    /// Photo segmentation against the checked masks (`masks/NAME.png`): the method, its time,
+    /// and the intersection over union with the mask, as is and for the image flipped, at 70 %
+    /// of its size, and cropped to its middle 90 % (how much the choice of labelling depends on
+    /// the framing). Images with an alpha channel are skipped: it is their subject.
+    Subject {
+        #[arg(required = true)]
+        images: Vec<PathBuf>,
+    },
     /// Estimator throughput: parse and plan a synthetic job of short moves.
     Estimate {
         /// Lines of G-code.
@@ -150,6 +158,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             sheet,
             knobs,
         } => bench_generate(&images, sheet.as_deref(), &knobs),
+        Bench::Subject { images } => bench_subject(&images),
         Bench::Tour { sizes } => bench_tour(&sizes),
         Bench::Fit { drawings } => bench_fit(&drawings),
         Bench::Estimate { lines } => bench_estimate(lines),
@@ -215,6 +224,58 @@ fn bench_sds(dir: &std::path::Path, prompt: &str, steps: usize) -> anyhow::Resul
         step_secs[steps - 1],
         unet_secs[steps / 2],
         tch::get_num_threads()
+    );
+    Ok(())
+}
+
+fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
+    use image::imageops::{FilterType, crop_imm, flip_horizontal, resize};
+    use sld::generate::grade::{grading_subject, mask_iou};
+    use sld::generate::subject::{SubjectChoice, alpha_mask, subject_mask};
+    println!("| image | method | time (s) | IoU | flipped | 70 % size | middle 90 % |");
+    println!("|---|---|---|---|---|---|---|");
+    let mut ious = Vec::new();
+    for path in images {
+        let (image, truth) = grading_subject(path)?;
+        if alpha_mask(&image).is_some() {
+            continue;
+        }
+        let iou = |image: &image::RgbaImage, truth: &image::GrayImage| -> anyhow::Result<f64> {
+            let (mask, _, _) = subject_mask(image, &SubjectChoice::Auto)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            Ok(mask_iou(&mask, truth))
+        };
+        let started = Instant::now();
+        let (mask, method, _) = subject_mask(&image, &SubjectChoice::Auto)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let secs = started.elapsed().as_secs_f64();
+        let plain = mask_iou(&mask, &truth);
+        let flipped = iou(&flip_horizontal(&image), &flip_horizontal(&truth))?;
+        let (w, h) = image.dimensions();
+        let (sw, sh) = (w * 7 / 10, h * 7 / 10);
+        let small_truth = resize(&truth, sw, sh, FilterType::Triangle);
+        let smaller = iou(&resize(&image, sw, sh, FilterType::Triangle), &small_truth)?;
+        let (x, y, cw, ch) = (w / 20, h / 20, w * 9 / 10, h * 9 / 10);
+        let cropped = iou(
+            &crop_imm(&image, x, y, cw, ch).to_image(),
+            &crop_imm(&truth, x, y, cw, ch).to_image(),
+        )?;
+        println!(
+            "| {} | {} | {secs:.2} | {plain:.2} | {flipped:.2} | {smaller:.2} | {cropped:.2} |",
+            path.file_name().unwrap_or_default().to_string_lossy(),
+            method.name(),
+        );
+        ious.extend([plain, flipped, smaller, cropped]);
+    }
+    anyhow::ensure!(
+        !ious.is_empty(),
+        "no image without an alpha channel was given"
+    );
+    let good = ious.iter().filter(|&&v| v >= 0.8).count();
+    println!(
+        "\nmean IoU {:.2} over {} segmentations; {good} at 0.8 or more",
+        ious.iter().sum::<f64>() / ious.len() as f64,
+        ious.len()
     );
     Ok(())
 }

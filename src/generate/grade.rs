@@ -140,43 +140,65 @@ pub fn mask_path(image: &Path) -> PathBuf {
         .with_extension("png")
 }
 
+/// An image and its grading subject (255 = subject): its alpha channel, or the checked mask
+/// at [`mask_path`], which must have the image's size.
+pub fn grading_subject(path: &Path) -> Result<(RgbaImage, GrayImage), GradeError> {
+    let read = |p: &Path| {
+        image::open(p).map_err(|e| GradeError::Decode {
+            path: p.to_path_buf(),
+            message: e.to_string(),
+        })
+    };
+    let image = read(path)?.to_rgba8();
+    if let Some(mask) = subject::alpha_mask(&image) {
+        return Ok((image, mask));
+    }
+    let mask_file = mask_path(path);
+    if !mask_file.exists() {
+        return Err(GradeError::NoMask {
+            image: path.to_path_buf(),
+            mask: mask_file,
+        });
+    }
+    let mask = read(&mask_file)?.to_luma8();
+    if mask.dimensions() != image.dimensions() {
+        return Err(GradeError::MaskSize {
+            mask: mask_file,
+            got: mask.dimensions(),
+            want: image.dimensions(),
+        });
+    }
+    let mask = GrayImage::from_fn(mask.width(), mask.height(), |x, y| {
+        Luma([if mask.get_pixel(x, y).0[0] >= 128 {
+            255
+        } else {
+            0
+        }])
+    });
+    Ok((image, mask))
+}
+
+/// Intersection over union of two masks of one size (pixels ≥ 128 are set); 1 when both
+/// are empty.
+pub fn mask_iou(a: &GrayImage, b: &GrayImage) -> f64 {
+    assert_eq!(a.dimensions(), b.dimensions(), "masks of different sizes");
+    let (mut both, mut either) = (0usize, 0usize);
+    for (p, q) in a.pixels().zip(b.pixels()) {
+        let (p, q) = (p.0[0] >= 128, q.0[0] >= 128);
+        both += usize::from(p && q);
+        either += usize::from(p || q);
+    }
+    if either == 0 {
+        1.0
+    } else {
+        both as f64 / either as f64
+    }
+}
+
 impl Grader {
     /// Reads an image and its grading subject.
     pub fn open(path: &Path) -> Result<Self, GradeError> {
-        let read = |p: &Path| {
-            image::open(p).map_err(|e| GradeError::Decode {
-                path: p.to_path_buf(),
-                message: e.to_string(),
-            })
-        };
-        let image = read(path)?.to_rgba8();
-        let mask = match subject::alpha_mask(&image) {
-            Some(mask) => mask,
-            None => {
-                let mask_file = mask_path(path);
-                if !mask_file.exists() {
-                    return Err(GradeError::NoMask {
-                        image: path.to_path_buf(),
-                        mask: mask_file,
-                    });
-                }
-                let mask = read(&mask_file)?.to_luma8();
-                if mask.dimensions() != image.dimensions() {
-                    return Err(GradeError::MaskSize {
-                        mask: mask_file,
-                        got: mask.dimensions(),
-                        want: image.dimensions(),
-                    });
-                }
-                GrayImage::from_fn(mask.width(), mask.height(), |x, y| {
-                    Luma([if mask.get_pixel(x, y).0[0] >= 128 {
-                        255
-                    } else {
-                        0
-                    }])
-                })
-            }
-        };
+        let (image, mask) = grading_subject(path)?;
         Self::new(image, &mask).ok_or_else(|| GradeError::Empty(path.to_path_buf()))
     }
 
