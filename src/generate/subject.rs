@@ -17,7 +17,7 @@ use imageproc::distance_transform::Norm;
 
 use super::field::Field;
 use super::gmm::Gmm;
-use super::imageops::{components, from_gray};
+use super::imageops::{components, from_gray, to_gray};
 use super::mincut::GridCut;
 
 /// How the subject was separated from its background.
@@ -298,13 +298,7 @@ fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
         None => subject,
     };
     let (fine_size, fine) = thin_parts_restored(image, &subject, (sw, sh));
-    let fine_mask = GrayImage::from_fn(fine_size.0, fine_size.1, |x, y| {
-        Luma([if fine[(y * fine_size.0 + x) as usize] {
-            255
-        } else {
-            0
-        }])
-    });
+    let fine_mask = to_gray(&fine, fine_size.0 as usize);
     let mask = image::imageops::resize(&fine_mask, w, h, image::imageops::FilterType::Triangle)
         .pixels()
         .map(|p| p.0[0])
@@ -336,18 +330,16 @@ fn thin_parts_restored(
         ((w as f64 / shrink) as u32).max(8),
         ((h as f64 / shrink) as u32).max(8),
     );
-    let coarse = GrayImage::from_fn(sw, sh, |x, y| {
-        Luma([if subject[(y * sw + x) as usize] {
-            255
-        } else {
-            0
-        }])
-    });
-    let coarse: Vec<bool> =
-        image::imageops::resize(&coarse, fw, fh, image::imageops::FilterType::Triangle)
-            .pixels()
-            .map(|p| p.0[0] >= 128)
-            .collect();
+    debug_assert_eq!(subject.len(), (sw * sh) as usize);
+    let coarse: Vec<bool> = image::imageops::resize(
+        &to_gray(subject, sw as usize),
+        fw,
+        fh,
+        image::imageops::FilterType::Triangle,
+    )
+    .pixels()
+    .map(|p| p.0[0] >= 128)
+    .collect();
     let fine = image::imageops::resize(image, fw, fh, image::imageops::FilterType::Triangle);
     let colours: Vec<[f64; 3]> = fine.pixels().map(|p| rgb(p.0)).collect();
     let Some(free) =
@@ -355,11 +347,8 @@ fn thin_parts_restored(
     else {
         return ((fw, fh), coarse);
     };
-    let added = GrayImage::from_fn(fw, fh, |x, y| {
-        let i = (y * fw + x) as usize;
-        Luma([if free[i] && !coarse[i] { 255 } else { 0 }])
-    });
-    let thick = imageproc::morphology::open(&added, Norm::LInf, 2);
+    let added: Vec<bool> = free.iter().zip(&coarse).map(|(f, c)| *f && !c).collect();
+    let thick = imageproc::morphology::open(&to_gray(&added, fw as usize), Norm::LInf, 2);
     let band = border_band(fw, fh);
     let thin: Vec<bool> = (0..free.len())
         .map(|i| {
