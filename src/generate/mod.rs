@@ -10,6 +10,7 @@ pub mod edges;
 pub mod field;
 pub mod fit;
 pub mod gmm;
+pub mod grabcut;
 pub mod grade;
 pub mod grid;
 pub mod guidance;
