@@ -240,14 +240,15 @@ fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
         if alpha_mask(&image).is_some() {
             continue;
         }
+        let segment = |image: &image::RgbaImage| {
+            subject_mask(image, &SubjectChoice::Auto)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+        };
         let iou = |image: &image::RgbaImage, truth: &image::GrayImage| -> anyhow::Result<f64> {
-            let (mask, _, _) = subject_mask(image, &SubjectChoice::Auto)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            Ok(mask_iou(&mask, truth))
+            Ok(mask_iou(&segment(image)?.0, truth))
         };
         let started = Instant::now();
-        let (mask, method, _) = subject_mask(&image, &SubjectChoice::Auto)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let (mask, method, _) = segment(&image)?;
         let secs = started.elapsed().as_secs_f64();
         let plain = mask_iou(&mask, &truth);
         let flipped = iou(&flip_horizontal(&image), &flip_horizontal(&truth))?;

@@ -38,11 +38,7 @@ impl Gmm {
         let mut means = vec![colours[0]];
         let mut nearest: Vec<f64> = colours.iter().map(|c| distance2(*c, colours[0])).collect();
         while means.len() < COMPONENTS {
-            let (far, d) =
-                nearest.iter().enumerate().fold(
-                    (0, -1.0),
-                    |best, (i, &d)| if d > best.1 { (i, d) } else { best },
-                );
+            let (far, d) = argmax(nearest.iter().copied());
             if d <= 0.0 {
                 break;
             }
@@ -120,20 +116,29 @@ impl Gmm {
     }
 
     fn likeliest(&self, c: [f64; 3]) -> usize {
-        self.component_logs(c)
-            .enumerate()
-            .fold((0, f64::NEG_INFINITY), |best, (i, l)| {
-                if l > best.1 { (i, l) } else { best }
-            })
-            .0
+        argmax(self.component_logs(c)).0
     }
 
     /// Log density of the mixture at `c`.
     pub fn log_density(&self, c: [f64; 3]) -> f64 {
-        let logs: Vec<f64> = self.component_logs(c).collect();
-        let top = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        top + logs.iter().map(|l| (l - top).exp()).sum::<f64>().ln()
+        // Log-sum-exp without a buffer: it runs per pixel for every cut.
+        let mut logs = [0.0; COMPONENTS];
+        let m = self.components.len();
+        for (slot, l) in logs.iter_mut().zip(self.component_logs(c)) {
+            *slot = l;
+        }
+        let top = argmax(logs[..m].iter().copied()).1;
+        top + logs[..m].iter().map(|l| (l - top).exp()).sum::<f64>().ln()
     }
+}
+
+/// The index and value of the largest of `values` (the first of equals; (0, −∞) for none).
+fn argmax(values: impl Iterator<Item = f64>) -> (usize, f64) {
+    values
+        .enumerate()
+        .fold((0, f64::NEG_INFINITY), |best, (i, v)| {
+            if v > best.1 { (i, v) } else { best }
+        })
 }
 
 fn distance2(a: [f64; 3], b: [f64; 3]) -> f64 {

@@ -6,6 +6,7 @@
 //! one object is kept, then its thin parts are restored at twice the working size.
 
 use image::{GrayImage, Luma, RgbaImage};
+use imageproc::contrast::{ThresholdType, threshold};
 use imageproc::distance_transform::Norm;
 
 use super::field::Field;
@@ -23,11 +24,7 @@ use super::subject::{colour_distance, luminance, rgb};
 /// and the one most like an object ([`objectness`]) wins.
 pub(super) fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     let (w, h) = image.dimensions();
-    let shrink = (w.max(h) as f64 / 200.0).max(1.0);
-    let (sw, sh) = (
-        ((w as f64 / shrink) as u32).max(8),
-        ((h as f64 / shrink) as u32).max(8),
-    );
+    let (sw, sh) = working_size(w, h, 200);
     let small = image::imageops::resize(image, sw, sh, image::imageops::FilterType::Triangle);
     let colours: Vec<[f64; 3]> = small.pixels().map(|p| rgb(p.0)).collect();
     let boundary = BoundaryPrices::new(&colours, sw as usize, sh as usize);
@@ -69,18 +66,8 @@ pub(super) fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     };
     let (fine_size, fine) = thin_parts_restored(image, &subject, (sw, sh));
     let fine_mask = to_gray(&fine, fine_size.0 as usize);
-    let mask = image::imageops::resize(&fine_mask, w, h, image::imageops::FilterType::Triangle)
-        .pixels()
-        .map(|p| p.0[0])
-        .collect::<Vec<u8>>()
-        .chunks(w as usize)
-        .enumerate()
-        .fold(GrayImage::new(w, h), |mut m, (y, row)| {
-            for (x, &v) in row.iter().enumerate() {
-                m.put_pixel(x as u32, y as u32, Luma([if v >= 128 { 255 } else { 0 }]));
-            }
-            m
-        });
+    let mask = image::imageops::resize(&fine_mask, w, h, image::imageops::FilterType::Triangle);
+    let mask = threshold(&mask, 127, ThresholdType::Binary);
     Some(mask)
 }
 
@@ -95,11 +82,7 @@ fn thin_parts_restored(
     (sw, sh): (u32, u32),
 ) -> ((u32, u32), Vec<bool>) {
     let (w, h) = image.dimensions();
-    let shrink = (w.max(h) as f64 / 400.0).max(1.0);
-    let (fw, fh) = (
-        ((w as f64 / shrink) as u32).max(8),
-        ((h as f64 / shrink) as u32).max(8),
-    );
+    let (fw, fh) = working_size(w, h, 400);
     debug_assert_eq!(subject.len(), (sw * sh) as usize);
     let coarse: Vec<bool> = image::imageops::resize(
         &to_gray(subject, sw as usize),
@@ -129,6 +112,15 @@ fn thin_parts_restored(
     (
         (fw, fh),
         grow_into(&coarse, &thin, fw as usize, fh as usize),
+    )
+}
+
+/// `w × h` shrunk (never grown) to at most `long_side` px on its longer side, at least 8 px.
+fn working_size(w: u32, h: u32, long_side: u32) -> (u32, u32) {
+    let shrink = (w.max(h) as f64 / long_side as f64).max(1.0);
+    (
+        ((w as f64 / shrink) as u32).max(8),
+        ((h as f64 / shrink) as u32).max(8),
     )
 }
 
@@ -237,15 +229,12 @@ impl BoundaryPrices {
                 .collect()
         };
         let (source, sink) = (price(&outside, 0.0), price(&inside, 1e9));
-        // Log-densities can be of either sign; a constant per pixel does not move the cut.
-        let floor = source.iter().chain(&sink).copied().fold(0.0, f64::min);
-        let lift = |v: &Vec<f64>| v.iter().map(|x| x - floor).collect::<Vec<f64>>();
         Some(
             GridCut::new(
                 self.width,
                 self.height,
-                &lift(&source),
-                &lift(&sink),
+                &source,
+                &sink,
                 &self.right,
                 &self.down,
             )

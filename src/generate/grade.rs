@@ -16,7 +16,8 @@
 use std::path::{Path, PathBuf};
 
 use glam::DVec2;
-use image::{GrayImage, Luma, RgbaImage};
+use image::{GrayImage, RgbaImage};
+use imageproc::contrast::{ThresholdType, threshold};
 use serde::Serialize;
 
 use super::field::Field;
@@ -168,14 +169,7 @@ pub fn grading_subject(path: &Path) -> Result<(RgbaImage, GrayImage), GradeError
             want: image.dimensions(),
         });
     }
-    let mask = GrayImage::from_fn(mask.width(), mask.height(), |x, y| {
-        Luma([if mask.get_pixel(x, y).0[0] >= 128 {
-            255
-        } else {
-            0
-        }])
-    });
-    Ok((image, mask))
+    Ok((image, threshold(&mask, 127, ThresholdType::Binary)))
 }
 
 /// Intersection over union of two masks of one size (pixels ≥ 128 are set); 1 when both

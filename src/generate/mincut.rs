@@ -52,7 +52,9 @@ struct Search {
 }
 
 impl GridCut {
-    /// `source[i]`, `sink[i]`: pixel `i`'s terminal capacities (≥ 0);
+    /// `source[i]`, `sink[i]`: pixel `i`'s terminal capacities — the price of cutting it off
+    /// the source (calling it background) and off the sink; only their difference moves the
+    /// cut, so they may be any reals (log-likelihoods of either sign);
     /// `right[i]`, `down[i]`: its capacity to the pixel right of it and below it (≥ 0; the
     /// last column's `right` and last row's `down` are ignored).
     pub fn new(
@@ -352,6 +354,8 @@ mod tests {
         for _ in 0..20 {
             let mut draw = |scale: f64| (0..n).map(|_| scale * rng.uniform()).collect::<Vec<_>>();
             let (source, sink, right, down) = (draw(3.0), draw(3.0), draw(1.5), draw(1.5));
+            // Terminal prices of either sign (log-likelihoods) cut the same way.
+            let source: Vec<f64> = source.iter().map(|v| v - 1.0).collect();
             let labels = GridCut::new(w, h, &source, &sink, &right, &down).source_side();
             let found = cut_cost(&labels, w, &source, &sink, &right, &down);
             let best = (0..1u32 << n)

@@ -45,21 +45,28 @@ pub fn select(fragments: &[Fragment], detail: f64, budget: f64) -> Vec<usize> {
     // plus the detour to reach it (twice the way from the line to where it is entered).
     let value = |f: &Fragment, taken: &PointGrid, points: &[DVec2]| {
         let (mut sum, mut parallel, mut nearest) = (0.0, 0usize, NOVEL_PX);
-        for &q in &f.points {
+        let mut ends = (NOVEL_PX, NOVEL_PX);
+        for (k, &q) in f.points.iter().enumerate() {
             let d = distance(taken, points, q);
             sum += d / NOVEL_PX;
             parallel += usize::from(d < PARALLEL_PX);
             nearest = nearest.min(d);
+            if k == 0 {
+                ends.0 = d;
+            }
+            if k + 1 == f.points.len() {
+                ends.1 = d;
+            }
         }
         let n = f.points.len().max(1) as f64;
         if parallel as f64 > DOUBLED * n {
             return 0.0;
         }
+        // A loop is entered where it comes nearest the line, an open fragment at an end.
         let reach = if f.closed {
             nearest
         } else {
-            let (a, b) = (f.points[0], f.points[f.points.len() - 1]);
-            distance(taken, points, a).min(distance(taken, points, b))
+            ends.0.min(ends.1)
         };
         f.salience() * (sum / n) / (f.length + 2.0 * reach).max(1.0)
     };

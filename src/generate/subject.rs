@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec2;
 use image::{GrayImage, Luma, RgbaImage};
+use imageproc::contrast::{ThresholdType, threshold};
 
 use super::grabcut;
 use super::imageops::{components, from_gray};
@@ -103,13 +104,7 @@ pub fn subject_mask(
             );
         }
         let t = imageproc::contrast::otsu_level(&distance).max(2);
-        Ok(GrayImage::from_fn(w, h, |x, y| {
-            Luma([if distance.get_pixel(x, y).0[0] > t {
-                255
-            } else {
-                0
-            }])
-        }))
+        Ok(threshold(&distance, t, ThresholdType::Binary))
     };
     let colour_model = || {
         grabcut::colour_model_mask(image).ok_or_else(|| {
@@ -152,13 +147,7 @@ fn user_mask(path: &Path, w: u32, h: u32) -> Result<GrayImage, String> {
             mask.height()
         ));
     }
-    Ok(GrayImage::from_fn(w, h, |x, y| {
-        Luma([if mask.get_pixel(x, y).0[0] >= 128 {
-            255
-        } else {
-            0
-        }])
-    }))
+    Ok(threshold(&mask, 127, ThresholdType::Binary))
 }
 
 /// Parts of the subject smaller than this fraction of its area are specks, not parts.
