@@ -51,6 +51,7 @@ fn the_route_visits_every_chosen_fragment_exactly_once() {
     let chosen = route::select(
         &fragments,
         0.6,
+        route::salience_bar(&target),
         route::route_goal(route::tsp_art_length(&target), 0.6),
     );
     assert!(chosen.len() > 20, "{} fragments chosen", chosen.len());

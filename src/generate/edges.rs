@@ -41,6 +41,8 @@ pub struct EdgeSettings {
     strokes: Strokes,
     /// Interior edges count this far (px) outside the mask.
     reach: u8,
+    /// Canny's hysteresis thresholds on the Sobel magnitude of 0–255 values.
+    canny: (f32, f32),
 }
 
 /// Strokes by morphological top-hats: a closing (opening) by a disc of `radius` removes dark
@@ -55,7 +57,8 @@ struct Strokes {
 
 impl EdgeSettings {
     /// Strokes up to 16 px wide and 0.18 deep (black letters on red), Canny at σ = 2 px with
-    /// thresholds 8 and 24, fragments of 40 px, the outline.
+    /// thresholds 8 and 24 (low enough for a clip art's pale patches), fragments of 40 px, the
+    /// outline.
     pub const DEFAULT: EdgeSettings = EdgeSettings {
         sigma: 2.0,
         min_fragment: 40,
@@ -65,6 +68,16 @@ impl EdgeSettings {
             high: 0.18,
         },
         reach: 4,
+        canny: (8.0, 24.0),
+    };
+
+    /// A photo's steps at Canny thresholds 16 and 40: at 8 and 24 (low enough for a clip art's
+    /// pale patches) a photo's faint creases and shading became fragments, and the camera's
+    /// line ran 5.7 px from the grading edges (a long arc along a crease in the coat); at 16 /
+    /// 40 it runs 1.7 px from them. At 12 / 36 the arc stayed.
+    pub const PHOTO: EdgeSettings = EdgeSettings {
+        canny: (16.0, 40.0),
+        ..EdgeSettings::DEFAULT
     };
 }
 
@@ -123,9 +136,7 @@ pub fn edge_map(
         .collect();
     let pre = canny_pre_blur(gray, settings.sigma);
     let gradient = sobel(&pre.blur(1.4));
-    // Thresholds on the Sobel magnitude of 0–255 values: low enough for a clip art's pale
-    // patches; a photo's texture gives short, weak fragments the route leaves out.
-    let canny = canny_of_pre_blurred(&pre, 8.0, 24.0);
+    let canny = canny_of_pre_blurred(&pre, settings.canny.0, settings.canny.1);
     // Strokes of ink that make up the subject are drawn along their centre lines.
     let (contour, ink_centres) = stroke_outline(opaque, &outline, n);
     let grown = dilate(mask, n, settings.reach);

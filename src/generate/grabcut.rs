@@ -55,11 +55,16 @@ pub(super) fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     }
     // The seeds only start the background model: a subject that runs off the photo's edge
     // keeps its pixels there (the contour along the frame is dropped from the edges later).
-    // What a cut without seeds adds is taken only inside the band and only where it joins
-    // the subject: elsewhere the seeds were right.
+    // What a cut without seeds adds is taken only inside the band, only where it joins the
+    // subject and only straight out from where the subject meets the band (a subject runs
+    // off the frame; the table beside a saucer that does does not): elsewhere the seeds were
+    // right.
     let subject = match boundary.cut(&colours, &subject, None) {
         Some(free) => {
-            let may_join: Vec<bool> = (0..subject.len()).map(|i| free[i] && band[i]).collect();
+            let off_frame = runs_off_frame(&subject, sw, sh);
+            let may_join: Vec<bool> = (0..subject.len())
+                .map(|i| free[i] && band[i] && off_frame[i])
+                .collect();
             grow_into(&subject, &may_join, sw as usize, sh as usize)
         }
         None => subject,
@@ -124,13 +129,31 @@ fn working_size(w: u32, h: u32, long_side: u32) -> (u32, u32) {
     )
 }
 
-/// The pixels of a band 6 % of the shorter side wide around a `w × h` image.
+/// The pixels of a band [`BAND_SHARE`] of the shorter side wide around a `w × h` image.
 fn border_band(w: u32, h: u32) -> Vec<bool> {
-    let band = ((w.min(h) as f64) * 0.06).ceil() as u32;
+    let band = ((w.min(h) as f64) * BAND_SHARE).ceil() as u32;
     (0..w * h)
         .map(|i| {
             let (x, y) = (i % w, i / w);
             x < band || y < band || x >= w - band || y >= h - band
+        })
+        .collect()
+}
+
+/// The pixels of the border band (see [`border_band`]) whose nearest pixel inside it is in
+/// `subject`: where a subject that meets the band would run on to the frame.
+fn runs_off_frame(subject: &[bool], w: u32, h: u32) -> Vec<bool> {
+    let band = ((w.min(h) as f64) * BAND_SHARE).ceil() as u32;
+    let (x_in, y_in) = (band..w.saturating_sub(band), band..h.saturating_sub(band));
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            if x_in.is_empty() || y_in.is_empty() {
+                return subject[i as usize];
+            }
+            let x = x.clamp(x_in.start, x_in.end - 1);
+            let y = y.clamp(y_in.start, y_in.end - 1);
+            subject[(y * w + x) as usize]
         })
         .collect()
 }
@@ -158,6 +181,8 @@ fn grow_into(subject: &[bool], may_join: &[bool], width: usize, height: usize) -
     grown
 }
 
+/// The border band's width, share of the shorter side.
+const BAND_SHARE: f64 = 0.06;
 /// Most refits of GrabCut's colour models per seeding (it settles in 3–6).
 const GRABCUT_ROUNDS: usize = 5;
 /// GrabCut's weight of a boundary between two pixels of the same colour, against the data

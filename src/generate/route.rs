@@ -25,9 +25,9 @@ use super::target::{CANVAS, Target};
 /// them — while their total length stays within `budget` (px; see
 /// [`choose_and_plan`]). A fragment mostly within [`PARALLEL_PX`] of the chosen line (the inside
 /// of a thick border, the second side of a stroke) is never kept. At 1 every fragment is kept.
-pub fn select(fragments: &[Fragment], detail: f64, budget: f64) -> Vec<usize> {
+pub fn select(fragments: &[Fragment], detail: f64, bar: f64, budget: f64) -> Vec<usize> {
     let detail = detail.clamp(0.0, 1.0);
-    let min_salience = MIN_SALIENCE * (1.0 - detail);
+    let min_salience = bar * (1.0 - detail);
     let mut chosen: Vec<usize> = (0..fragments.len())
         .filter(|&i| fragments[i].kind == Edge::Contour)
         .collect();
@@ -126,8 +126,21 @@ impl Ord for Score {
 const NOVEL_PX: f64 = 28.0;
 
 /// Interior fragments less salient than this (px of length × contrast × kind weight) are
-/// dropped at detail 0; the bar falls linearly to nothing at detail 1.
+/// dropped at detail 0; the bar falls linearly to nothing at detail 1 ([`select`]'s `bar`).
+pub fn salience_bar(target: &Target) -> f64 {
+    if target.is_photo() {
+        PHOTO_MIN_SALIENCE
+    } else {
+        MIN_SALIENCE
+    }
+}
+
 const MIN_SALIENCE: f64 = 15.0;
+/// A photo's bar: its steps are found at twice clip art's Canny thresholds
+/// ([`super::edges::EdgeSettings::PHOTO`]), so fewer and stronger fragments pass them, and
+/// at clip art's bar the camera's line stopped at recall 8.0 px with 4.2 of its 7.5
+/// diagonals used; at 12 it draws more of them (see BENCHMARKS.md).
+const PHOTO_MIN_SALIENCE: f64 = 12.0;
 
 /// The length (canvas px) the route — fragments and bridges — should have at `detail`. A
 /// sparse line is about half as long as TSP art of the same subject (Kaplan & Bosch: 1,000
@@ -163,7 +176,8 @@ pub fn choose_and_plan(
 ) -> (Vec<usize>, Vec<DVec2>) {
     let goal = route_goal(tsp_art_length(target), detail);
     let length_of = |chosen: &[usize]| chosen.iter().map(|&i| fragments[i].length).sum::<f64>();
-    let mut chosen = select(fragments, detail, (1.0 - BRIDGE_SHARE) * goal);
+    let bar = salience_bar(target);
+    let mut chosen = select(fragments, detail, bar, (1.0 - BRIDGE_SHARE) * goal);
     let mut line = plan(target, fragments, &chosen, ends);
     for _ in 0..REPLAN_ROUNDS {
         let length = crate::curve::polyline_length(&line);
@@ -171,7 +185,7 @@ pub fn choose_and_plan(
             break;
         }
         let bridges = (length - length_of(&chosen)).max(0.0);
-        let again = select(fragments, detail, goal - bridges);
+        let again = select(fragments, detail, bar, goal - bridges);
         if again == chosen {
             break;
         }

@@ -151,7 +151,11 @@ impl Target {
             &canvas_mask,
             &opaque,
             &on_frame,
-            EdgeSettings::DEFAULT,
+            if photo {
+                EdgeSettings::PHOTO
+            } else {
+                EdgeSettings::DEFAULT
+            },
         );
         let edge_distance = distance_to_edges(&map.kinds);
         Target {
