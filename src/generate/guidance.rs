@@ -47,7 +47,9 @@ pub trait Guidance {
     }
 }
 
-/// Symmetric chamfer to an edge map.
+/// Symmetric chamfer to an edge map: the line is attracted to the nearest edge of the whole
+/// map ([`Target::any_edge_distance`]), and the edges to draw — a route's choice — draw the
+/// line to them (coverage).
 pub struct EdgeChamfer {
     distance: Field,
     targets: Vec<(DVec2, f64)>,
@@ -98,7 +100,7 @@ impl EdgeChamfer {
             })
             .collect();
         EdgeChamfer {
-            distance: target.edge_distance.clone(),
+            distance: target.any_edge_distance.clone(),
             targets,
             attraction,
             coverage,

@@ -203,11 +203,13 @@ const GOAL_TOLERANCE: f64 = 0.02;
 const REPLAN_ROUNDS: usize = 3;
 
 /// Length (canvas px) of a TSP-art tour of the subject, with its own fixed seed so that it
-/// does not depend on `--seed`.
+/// does not depend on `--seed`. It stipples the subject grown by [`TSP_ART_GROWTH`] px, as
+/// the TSP art does (`grade::Grader::tsp_art`, 6 px in its frame): on the subject
+/// alone the tour came 1–6 % shorter than that one (the spider 6 %), 0–1 % grown.
 pub fn tsp_art_length(target: &Target) -> f64 {
     let n = target.canvas.width as usize;
-    let density: Vec<f64> = target
-        .mask
+    let grown = dilate(&target.mask, n, TSP_ART_GROWTH);
+    let density: Vec<f64> = grown
         .iter()
         .zip(&target.gray.data)
         .map(|(&m, &g)| if m { (1.0 - g).powi(2) } else { 0.0 })
@@ -217,6 +219,10 @@ pub fn tsp_art_length(target: &Target) -> f64 {
     let path = super::tour::open_path(&points);
     super::tour::path_length(&points, &path)
 }
+
+/// The growth of the subject that TSP art stipples, canvas px (the grader's 6 frame px at the
+/// canvas' scale: the subject fills 75 % of the canvas and 91 % of the frame).
+const TSP_ART_GROWTH: u8 = 5;
 
 const TSP_ART_SEED: u64 = 0x5EED;
 

@@ -55,6 +55,12 @@ pub struct Target {
     pub strength: Vec<f32>,
     /// Euclidean distance (pixels) from each canvas pixel to the nearest edge pixel.
     pub edge_distance: Field,
+    /// The same distance to every edge the map found, kept when a route narrows `edges` to
+    /// what it draws ([`Target::keep_edges`]): the guidance's attraction pulls the line onto
+    /// the nearest edge of the image, so a bridge between two fragments runs along the
+    /// edges it passes instead of cutting across the paper (the oldcar's precision 0.6 →
+    /// 0.5 px, the hand's bridges across its transparent palm 5.5 → 3.1 % outside).
+    pub any_edge_distance: Field,
 }
 
 impl Target {
@@ -171,6 +177,7 @@ impl Target {
             gray,
             edges: map.kinds,
             strength: map.strength,
+            any_edge_distance: edge_distance.clone(),
             edge_distance,
         }
     }
