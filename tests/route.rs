@@ -1,6 +1,7 @@
 //! Route initialization and the subject's parts, on images written to disk and decoded: the
 //! route visits every chosen fragment exactly once, a two-part image is drawn in both parts,
-//! a thin bar is drawn as its outline, a user's mask of the wrong size is a clear error, and
+//! a thin bar is drawn as its outline, the line is attracted to edges the route did not
+//! choose (so bridges settle onto them), a user's mask of the wrong size is a clear error, and
 //! the bending energy's gradient is exact.
 
 use std::ops::ControlFlow;
@@ -254,4 +255,62 @@ fn curvature_limit_gradient_matches_finite_differences() {
     let e = losses::curvature_limit(&circle, 1.0 / 50.0, 1.0, &mut g);
     let want = std::f64::consts::TAU * 40.0 * (1.0 / 40.0 - 1.0 / 50.0f64).powi(2);
     assert!((e - want).abs() < 0.02 * want, "{e} vs {want}");
+}
+
+#[test]
+fn the_line_is_attracted_to_edges_the_route_did_not_choose() {
+    use sld::generate::guidance::{EdgeChamfer, EdgeWeights, Guidance, SampleView};
+    let mut target =
+        Target::from_file(Path::new("fixtures/zebra.png"), &SubjectChoice::Auto).unwrap();
+    let fragments = edge_graph::trace(&target);
+    // At detail 0 the route draws the outline and only the strongest stripes.
+    generate::route_curve(&mut target, 0.0, generate::Ends::Free).unwrap();
+    let unchosen: Vec<&edge_graph::Fragment> = fragments
+        .iter()
+        .filter(|f| {
+            f.length > 40.0
+                && f.pixels
+                    .iter()
+                    .all(|&i| target.edges[i] == sld::generate::edges::Edge::None)
+        })
+        .collect();
+    assert!(unchosen.len() > 10, "{} unchosen fragments", unchosen.len());
+    let weights = EdgeWeights {
+        contour: 3.0,
+        interior: 0.2,
+        line: 3.0,
+    };
+    let mut rng = sld::generate::rng::Rng::new(1);
+    let mut chamfer = EdgeChamfer::new(&target, 1.0, 0.0, weights, &mut rng);
+    let (mut pull, mut far, mut length) = (0.0, 0.0, 0.0);
+    for f in &unchosen {
+        // A line lying along the fragment, as a bridge settled onto it would.
+        let mut grad = vec![DVec2::ZERO; f.points.len()];
+        let view = SampleView {
+            positions: &f.points,
+            widths: None,
+            step: 0,
+            steps: 1,
+        };
+        let terms = chamfer.evaluate(&view, &mut grad, None);
+        pull += terms.iter().find(|(n, _)| *n == "attraction").unwrap().1;
+        far += f
+            .points
+            .iter()
+            .map(|&p| target.edge_distance.sample(p))
+            .sum::<f64>();
+        length += f.points.len() as f64;
+    }
+    // The fragments are far from what the route draws…
+    assert!(
+        far / length > 3.0,
+        "{:.2} px from the chosen edges",
+        far / length
+    );
+    // …but a line along them feels almost no pull away (attraction per px of line).
+    assert!(
+        pull / length < 0.5,
+        "attraction {:.2} per px",
+        pull / length
+    );
 }

@@ -43,6 +43,11 @@ pub struct EdgeSettings {
     reach: u8,
     /// Canny's hysteresis thresholds on the Sobel magnitude of 0–255 values.
     canny: (f32, f32),
+    /// Whether steps inside the subject's holes count. A clip art's hole is transparent and
+    /// holds nothing to draw; a photo's shows the background (the grass inside the eagle's
+    /// perch's arch, given the checked mask as `--mask`: 24.8 % of the line was outside the
+    /// subject with them, 2.8 % without).
+    through_holes: bool,
 }
 
 /// Strokes by morphological top-hats: a closing (opening) by a disc of `radius` removes dark
@@ -69,6 +74,7 @@ impl EdgeSettings {
         },
         reach: 4,
         canny: (8.0, 24.0),
+        through_holes: true,
     };
 
     /// A photo's steps at Canny thresholds 16 and 40: at 8 and 24 (low enough for a clip art's
@@ -77,6 +83,7 @@ impl EdgeSettings {
     /// 40 it runs 1.7 px from them. At 12 / 36 the arc stayed.
     pub const PHOTO: EdgeSettings = EdgeSettings {
         canny: (16.0, 40.0),
+        through_holes: false,
         ..EdgeSettings::DEFAULT
     };
 }
@@ -139,7 +146,8 @@ pub fn edge_map(
     let canny = canny_of_pre_blurred(&pre, settings.canny.0, settings.canny.1);
     // Strokes of ink that make up the subject are drawn along their centre lines.
     let (contour, ink_centres) = stroke_outline(opaque, &outline, n);
-    let grown = dilate(mask, n, settings.reach);
+    let seen = if settings.through_holes { mask } else { opaque };
+    let grown = dilate(seen, n, settings.reach);
     let near_contour = dilate_square(&contour, n, 2);
     let mut lines = ink_centres.clone();
     let mut depth: Vec<f64> = ink_centres
@@ -357,5 +365,53 @@ mod tests {
         let kept = long_runs(&on, n, 10);
         assert_eq!(count(&kept), 20);
         assert!(kept[5 * n + 3] && !kept[20 * n + 3]);
+    }
+
+    /// Interior edge pixels of `settings`' map within 3 px of column `x`, rows `rows`.
+    fn steps_near(map: &EdgeMap, x: usize, rows: std::ops::Range<usize>, n: usize) -> usize {
+        rows.flat_map(|y| (x - 3..=x + 3).map(move |u| y * n + u))
+            .filter(|&i| map.kinds[i] == Edge::Interior)
+            .count()
+    }
+
+    #[test]
+    fn photos_leave_out_faint_steps_and_what_their_holes_show() {
+        let n = CANVAS;
+        // A square subject with a square hole; a faint step (Sobel ~28 of 0–255) at x = 150 and
+        // a strong one at x = 256 inside the hole.
+        let inside = |x: usize, y: usize| (60..452).contains(&x) && (60..452).contains(&y);
+        let in_hole = |x: usize, y: usize| (196..316).contains(&x) && (196..316).contains(&y);
+        let mut gray = Field::new(n, n);
+        for y in 0..n {
+            for x in 0..n {
+                let mut v = if x >= 150 { 0.73 } else { 0.8 };
+                if in_hole(x, y) && x >= 256 {
+                    v = 0.3;
+                }
+                gray.data[y * n + x] = v;
+            }
+        }
+        let mask: Vec<bool> = (0..n * n).map(|i| inside(i % n, i / n)).collect();
+        let opaque: Vec<bool> = (0..n * n)
+            .map(|i| mask[i] && !in_hole(i % n, i / n))
+            .collect();
+        let on_frame = vec![false; n * n];
+        let clip_art = edge_map(&gray, &mask, &opaque, &on_frame, EdgeSettings::DEFAULT);
+        let photo = edge_map(&gray, &mask, &opaque, &on_frame, EdgeSettings::PHOTO);
+        assert!(
+            steps_near(&clip_art, 150, 80..180, n) > 50,
+            "clip art keeps a pale step"
+        );
+        assert_eq!(
+            steps_near(&photo, 150, 80..180, n),
+            0,
+            "a photo's faint crease"
+        );
+        assert!(steps_near(&clip_art, 256, 210..300, n) > 50);
+        assert_eq!(
+            steps_near(&photo, 256, 210..300, n),
+            0,
+            "the background in a hole"
+        );
     }
 }

@@ -61,7 +61,7 @@ pub(super) fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     // right.
     let subject = match boundary.cut(&colours, &subject, None) {
         Some(free) => {
-            let off_frame = runs_off_frame(&subject, sw, sh);
+            let off_frame = runs_off_frame(&subject, &colours, sw, sh);
             let may_join: Vec<bool> = (0..subject.len())
                 .map(|i| free[i] && band[i] && off_frame[i])
                 .collect();
@@ -141,8 +141,10 @@ fn border_band(w: u32, h: u32) -> Vec<bool> {
 }
 
 /// The pixels of the border band (see [`border_band`]) whose nearest pixel inside it is in
-/// `subject`: where a subject that meets the band would run on to the frame.
-fn runs_off_frame(subject: &[bool], w: u32, h: u32) -> Vec<bool> {
+/// `subject` and of a like colour (within [`RUN_OFF_COLOUR`]): where a subject that meets the
+/// band would run on to the frame. A saucer running off the photo's bottom goes on in its own
+/// colour; the table above a cup's rim, which the free cut also took, does not.
+fn runs_off_frame(subject: &[bool], colours: &[[f64; 3]], w: u32, h: u32) -> Vec<bool> {
     let band = ((w.min(h) as f64) * BAND_SHARE).ceil() as u32;
     let (x_in, y_in) = (band..w.saturating_sub(band), band..h.saturating_sub(band));
     (0..w * h)
@@ -153,10 +155,15 @@ fn runs_off_frame(subject: &[bool], w: u32, h: u32) -> Vec<bool> {
             }
             let x = x.clamp(x_in.start, x_in.end - 1);
             let y = y.clamp(y_in.start, y_in.end - 1);
-            subject[(y * w + x) as usize]
+            let j = (y * w + x) as usize;
+            subject[j] && colour_distance(colours[i as usize], colours[j]) < RUN_OFF_COLOUR
         })
         .collect()
 }
+
+/// How far (RGB distance, 0–255 a channel) a band pixel's colour may be from the subject's
+/// where it meets the band, for the subject to run on through it.
+const RUN_OFF_COLOUR: f64 = 50.0;
 
 /// `subject` together with the pixels of `may_join` that it reaches through them
 /// (4-connected).
@@ -577,5 +584,38 @@ mod tests {
             image::Rgba([v, v, v, 255])
         });
         assert!(blurry_seeds(&sharp, &band).is_none());
+    }
+
+    #[test]
+    fn a_subject_runs_off_the_frame_only_in_its_own_colour() {
+        // A red post meets the bottom band at x 20–29; below it the band is red at x 20–24 (the
+        // post goes on) and blue at x 25–29 (a table the post stands on).
+        let (w, h) = (50u32, 50u32);
+        let band = ((w.min(h) as f64) * BAND_SHARE).ceil() as u32;
+        let (red, blue) = ([200.0, 30.0, 30.0], [30.0, 30.0, 200.0]);
+        let subject: Vec<bool> = (0..w * h)
+            .map(|i| (20..30).contains(&(i % w)) && (10..h - band).contains(&(i / w)))
+            .collect();
+        let colours: Vec<[f64; 3]> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                if y >= h - band && (25..30).contains(&x) {
+                    blue
+                } else {
+                    red
+                }
+            })
+            .collect();
+        let off = runs_off_frame(&subject, &colours, w, h);
+        let at = |x: u32, y: u32| off[(y * w + x) as usize];
+        assert!((20..25).all(|x| at(x, h - 1)), "the post runs on in red");
+        assert!(
+            (25..30).all(|x| !at(x, h - 1)),
+            "the blue table is not the post"
+        );
+        assert!(
+            !at(10, h - 1) && !at(40, h - 1),
+            "beside the post nothing runs off"
+        );
     }
 }
