@@ -156,9 +156,11 @@ pub fn route_goal(tsp_art: f64, detail: f64) -> f64 {
 }
 
 /// The route's length against TSP art's times `detail`: the optimizer shortens a route by
-/// 8–17 % (13 % in the median of the 15 clip-art fixtures), so a route of 0.56 TSP art at the
-/// default detail ends near 0.49 of it, just under the half a sparse line may take. At 1.06
-/// (ending near 0.46) the bicycle's recall stayed at 8.9 px and the zebra's at 10.3.
+/// 0–17 % (less since the line is attracted to every edge of the image: a bridge follows
+/// edges instead of being pulled straight), so a route of 0.56 TSP art at the default detail
+/// ends at 0.47–0.50 of it, just under the half a sparse line may take. At 1.06 the bicycle's
+/// recall stayed at 8.9 px and the zebra's at 10.3; at 1.11 the hand ends under its length
+/// at every seed but the zebra misses recall (8.5 px).
 pub const ROUTE_SHARE: f64 = 1.12;
 
 /// Chooses the fragments ([`select`]) and plans the route through them ([`plan`]) so that the
