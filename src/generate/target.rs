@@ -208,7 +208,8 @@ impl Target {
     }
 
     /// Narrows the edges to these fragments' pixels (each with its fragment's kind), so the
-    /// guidance pulls toward what a route draws.
+    /// guidance's coverage pulls toward what a route draws; [`Target::any_edge_distance`]
+    /// keeps the whole map for its attraction.
     pub fn keep_edges<'a>(&mut self, fragments: impl IntoIterator<Item = &'a Fragment>) {
         let mut kinds = vec![Edge::None; self.edges.len()];
         for f in fragments {
