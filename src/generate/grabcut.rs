@@ -56,9 +56,9 @@ pub(super) fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     // The seeds only start the background model: a subject that runs off the photo's edge
     // keeps its pixels there (the contour along the frame is dropped from the edges later).
     // What a cut without seeds adds is taken only inside the band, only where it joins the
-    // subject and only straight out from where the subject meets the band (a subject runs
-    // off the frame; the table beside a saucer that does does not): elsewhere the seeds were
-    // right.
+    // subject and only straight out from where the subject meets the band, in its colour
+    // there (a subject runs off the frame; the table beside a saucer that does does not):
+    // elsewhere the seeds were right.
     let subject = match boundary.cut(&colours, &subject, None) {
         Some(free) => {
             let off_frame = runs_off_frame(&subject, &colours, sw, sh);
@@ -129,9 +129,14 @@ fn working_size(w: u32, h: u32, long_side: u32) -> (u32, u32) {
     )
 }
 
-/// The pixels of a band [`BAND_SHARE`] of the shorter side wide around a `w × h` image.
+/// The border band's width (px) in a `w × h` image: [`BAND_SHARE`] of the shorter side.
+fn band_width(w: u32, h: u32) -> u32 {
+    ((w.min(h) as f64) * BAND_SHARE).ceil() as u32
+}
+
+/// The pixels of a band [`band_width`] wide around a `w × h` image.
 fn border_band(w: u32, h: u32) -> Vec<bool> {
-    let band = ((w.min(h) as f64) * BAND_SHARE).ceil() as u32;
+    let band = band_width(w, h);
     (0..w * h)
         .map(|i| {
             let (x, y) = (i % w, i / w);
@@ -145,7 +150,7 @@ fn border_band(w: u32, h: u32) -> Vec<bool> {
 /// band would run on to the frame. A saucer running off the photo's bottom goes on in its own
 /// colour; the table above a cup's rim, which the free cut also took, does not.
 fn runs_off_frame(subject: &[bool], colours: &[[f64; 3]], w: u32, h: u32) -> Vec<bool> {
-    let band = ((w.min(h) as f64) * BAND_SHARE).ceil() as u32;
+    let band = band_width(w, h);
     let (x_in, y_in) = (band..w.saturating_sub(band), band..h.saturating_sub(band));
     (0..w * h)
         .map(|i| {
@@ -591,7 +596,7 @@ mod tests {
         // A red post meets the bottom band at x 20–29; below it the band is red at x 20–24 (the
         // post goes on) and blue at x 25–29 (a table the post stands on).
         let (w, h) = (50u32, 50u32);
-        let band = ((w.min(h) as f64) * BAND_SHARE).ceil() as u32;
+        let band = band_width(w, h);
         let (red, blue) = ([200.0, 30.0, 30.0], [30.0, 30.0, 200.0]);
         let subject: Vec<bool> = (0..w * h)
             .map(|i| (20..30).contains(&(i % w)) && (10..h - band).contains(&(i / w)))
