@@ -20,6 +20,10 @@ pub enum Bench {
         /// Also write a contact sheet: every drawing over its faded image, with its verdict.
         #[arg(long)]
         sheet: Option<PathBuf>,
+        /// Also draw each image mirrored and at 70 % of its size (its mask likewise): how
+        /// much a verdict owes to the exact picture, a stand-in for images never seen.
+        #[arg(long)]
+        variants: bool,
         #[command(flatten)]
         knobs: GenerateKnobs,
     },
@@ -156,8 +160,9 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         Bench::Generate {
             images,
             sheet,
+            variants,
             knobs,
-        } => bench_generate(&images, sheet.as_deref(), &knobs),
+        } => bench_generate(&images, sheet.as_deref(), variants, &knobs),
         Bench::Subject { images } => bench_subject(&images),
         Bench::Tour { sizes } => bench_tour(&sizes),
         Bench::Fit { drawings } => bench_fit(&drawings),
@@ -229,7 +234,7 @@ fn bench_sds(dir: &std::path::Path, prompt: &str, steps: usize) -> anyhow::Resul
 }
 
 fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
-    use image::imageops::{FilterType, crop_imm, flip_horizontal, resize};
+    use image::imageops::crop_imm;
     use sld::generate::grade::{grading_subject, mask_iou};
     use sld::generate::subject::{SubjectChoice, alpha_mask, subject_mask};
     println!("| image | method | time (s) | IoU | flipped | 70 % size | middle 90 % |");
@@ -251,11 +256,9 @@ fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
         let (mask, method, _) = segment(&image)?;
         let secs = started.elapsed().as_secs_f64();
         let plain = mask_iou(&mask, &truth);
-        let flipped = iou(&flip_horizontal(&image), &flip_horizontal(&truth))?;
+        let changed = |v: Variant| iou(&v.apply(&image), &v.apply(&truth));
+        let (flipped, smaller) = (changed(Variant::Mirrored)?, changed(Variant::Smaller)?);
         let (w, h) = image.dimensions();
-        let (sw, sh) = (w * 7 / 10, h * 7 / 10);
-        let small_truth = resize(&truth, sw, sh, FilterType::Triangle);
-        let smaller = iou(&resize(&image, sw, sh, FilterType::Triangle), &small_truth)?;
         let (x, y, cw, ch) = (w / 20, h / 20, w * 9 / 10, h * 9 / 10);
         let cropped = iou(
             &crop_imm(&image, x, y, cw, ch).to_image(),
@@ -284,97 +287,227 @@ fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
 fn bench_generate(
     images: &[PathBuf],
     sheet: Option<&std::path::Path>,
+    variants: bool,
     knobs: &GenerateKnobs,
 ) -> anyhow::Result<()> {
-    use sld::drawing::sheet::Tile;
-    use sld::generate::grade::{Grader, failures};
     println!(
         "| image | subject | time (s) | precision px (TSP art) | recall px (TSP art) | \
          length diag. (TSP art) | overdraw | outside | turning/diag. | verdict |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    let (mut passed, mut clip_art, mut clip_art_passed) = (0, 0, 0);
+    let scratch = tempfile::tempdir()?;
+    let kinds: &[Variant] = if variants {
+        &[Variant::Original, Variant::Mirrored, Variant::Smaller]
+    } else {
+        &[Variant::Original]
+    };
+    let mut tallies = Vec::new();
     let mut times = Vec::new();
     let mut tiles = Vec::new();
-    for image in images {
-        let name = image.file_name().unwrap_or_default().to_string_lossy();
-        let grader = Grader::open(image)?;
-        let tsp_line = grader.tsp_art(1);
-        let tsp = grader.grade(&tsp_line);
-        let params = knobs.params(image)?;
-        let started = Instant::now();
-        let g = generate::generate(&Source::Image(image.clone()), &params, |_| {
-            ControlFlow::Continue(())
-        })?;
-        let secs = started.elapsed().as_secs_f64();
-        times.push(secs);
-        let line: Vec<DVec2> = g
-            .drawing
-            .source_samples(32 * g.drawing.curve.spans() + 1)
-            .into_iter()
-            .map(|p| grader.to_frame(p))
-            .collect();
-        let d = grader.grade(&line);
-        let failed = failures(&d, &tsp);
-        let is_clip_art = !g.target.is_photo();
-        let pass = failed.is_empty();
-        passed += usize::from(pass);
-        clip_art += usize::from(is_clip_art);
-        clip_art_passed += usize::from(is_clip_art && pass);
-        let verdict = if pass {
-            "PASS".to_string()
-        } else {
-            format!("fail: {}", failed.join(", "))
-        };
-        println!(
-            "| {name} | {} | {secs:.1} | {:.1} ({:.1}) | {:.1} ({:.1}) | {:.2} ({:.2}) | {:.3} | \
-             {:.3} | {:.1} | {verdict} |",
-            g.target.method.name(),
-            d.precision_px,
-            tsp.precision_px,
-            d.recall_px,
-            tsp.recall_px,
-            d.length_diagonals,
-            tsp.length_diagonals,
-            d.overdraw,
-            d.outside,
-            d.turning_per_diagonal,
-        );
-        if sheet.is_some() {
-            tiles.push(Tile {
-                background: grader.frame_image(),
-                marks: Some(grader.edge_image([80, 160, 255, 110])),
-                lines: vec![(line, tiny_skia::Color::BLACK)],
-                title: format!("{name}  {}", if pass { "PASS" } else { "FAIL" }),
-                detail: format!(
-                    "prec {:.1} rec {:.1} len {:.2}/{:.2} out {:.2} turn {:.0}{}",
-                    d.precision_px,
-                    d.recall_px,
-                    d.length_diagonals,
-                    0.5 * tsp.length_diagonals,
-                    d.outside,
-                    d.turning_per_diagonal,
-                    if pass {
-                        String::new()
-                    } else {
-                        format!(" ({})", failed.join(", "))
-                    }
-                ),
-                pass,
-            });
+    for &kind in kinds {
+        let mut tally = Tally::default();
+        for image in images {
+            let path = kind.write(image, scratch.path())?;
+            let row = grade_drawing(&path, &kind.label(image), knobs, sheet.is_some())?;
+            if kind == Variant::Original {
+                times.push(row.secs);
+            }
+            tally.add(row.pass, row.clip_art);
+            tiles.extend(row.tile);
         }
+        tallies.push((kind, tally));
     }
     times.sort_by(f64::total_cmp);
+    let (_, originals) = tallies[0];
     println!(
-        "\n{passed} of {} pass ({clip_art_passed} of {clip_art} clip art); median time {:.1} s",
-        images.len(),
+        "\n{} of {} pass ({} of {} clip art); median time {:.1} s",
+        originals.passed,
+        originals.images,
+        originals.clip_art_passed,
+        originals.clip_art,
         times.get(times.len() / 2).copied().unwrap_or(0.0)
     );
+    for (kind, t) in &tallies[1..] {
+        println!(
+            "{}: {} of {} pass ({} of {} clip art)",
+            kind.name(),
+            t.passed,
+            t.images,
+            t.clip_art_passed,
+            t.clip_art
+        );
+    }
     if let Some(path) = sheet {
         sld::drawing::sheet::write_png(&tiles, 360, 5, path)?;
         println!("contact sheet: {}", path.display());
     }
     Ok(())
+}
+
+/// A bench image as given, or changed the way a new picture of the same subject might be.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Variant {
+    Original,
+    Mirrored,
+    /// At 70 % of the size.
+    Smaller,
+}
+
+impl Variant {
+    fn name(self) -> &'static str {
+        match self {
+            Variant::Original => "as given",
+            Variant::Mirrored => "mirrored",
+            Variant::Smaller => "at 70 %",
+        }
+    }
+
+    fn label(self, image: &std::path::Path) -> String {
+        let name = image.file_name().unwrap_or_default().to_string_lossy();
+        match self {
+            Variant::Original => name.into_owned(),
+            _ => format!("{name} ({})", self.name()),
+        }
+    }
+
+    fn apply<P: image::Pixel + 'static>(
+        self,
+        image: &image::ImageBuffer<P, Vec<P::Subpixel>>,
+    ) -> image::ImageBuffer<P, Vec<P::Subpixel>> {
+        use image::imageops::{FilterType, flip_horizontal, resize};
+        match self {
+            Variant::Original => image.clone(),
+            Variant::Mirrored => flip_horizontal(image),
+            Variant::Smaller => {
+                let (w, h) = image.dimensions();
+                resize(image, w * 7 / 10, h * 7 / 10, FilterType::Triangle)
+            }
+        }
+    }
+
+    /// The image to draw: `image` itself, or this variant of it written under `dir` as PNG,
+    /// with its checked mask (if it has one) changed alike under `dir/masks`.
+    fn write(self, image: &std::path::Path, dir: &std::path::Path) -> anyhow::Result<PathBuf> {
+        use sld::generate::grade::mask_path;
+        if self == Variant::Original {
+            return Ok(image.to_path_buf());
+        }
+        let stem = image.file_stem().unwrap_or_default().to_string_lossy();
+        let name = format!("{stem}-{self:?}.png").to_lowercase();
+        let out = dir.join(&name);
+        let decoded =
+            image::open(image).map_err(|e| anyhow::anyhow!("{}: {e}", image.display()))?;
+        self.apply(&decoded.to_rgba8()).save(&out)?;
+        let mask = mask_path(image);
+        if mask.exists() {
+            let m = image::open(&mask).map_err(|e| anyhow::anyhow!("{}: {e}", mask.display()))?;
+            let target = mask_path(&out);
+            std::fs::create_dir_all(target.parent().unwrap_or(dir))?;
+            self.apply(&m.to_luma8()).save(&target)?;
+        }
+        Ok(out)
+    }
+}
+
+/// Pass counts of one kind of bench image.
+#[derive(Debug, Clone, Copy, Default)]
+struct Tally {
+    images: usize,
+    passed: usize,
+    clip_art: usize,
+    clip_art_passed: usize,
+}
+
+impl Tally {
+    fn add(&mut self, pass: bool, clip_art: bool) {
+        self.images += 1;
+        self.passed += usize::from(pass);
+        self.clip_art += usize::from(clip_art);
+        self.clip_art_passed += usize::from(clip_art && pass);
+    }
+}
+
+/// One graded drawing: its verdict, its wall time and its contact-sheet tile.
+struct Graded {
+    pass: bool,
+    clip_art: bool,
+    secs: f64,
+    tile: Option<sld::drawing::sheet::Tile>,
+}
+
+/// Draws `image` with `knobs`, grades it against TSP art and prints its table row.
+fn grade_drawing(
+    image: &std::path::Path,
+    name: &str,
+    knobs: &GenerateKnobs,
+    with_tile: bool,
+) -> anyhow::Result<Graded> {
+    use sld::drawing::sheet::Tile;
+    use sld::generate::grade::{Grader, failures};
+    let grader = Grader::open(image)?;
+    let tsp_line = grader.tsp_art(1);
+    let tsp = grader.grade(&tsp_line);
+    let params = knobs.params(image)?;
+    let started = Instant::now();
+    let g = generate::generate(&Source::Image(image.to_path_buf()), &params, |_| {
+        ControlFlow::Continue(())
+    })?;
+    let secs = started.elapsed().as_secs_f64();
+    let line: Vec<DVec2> = g
+        .drawing
+        .source_samples(32 * g.drawing.curve.spans() + 1)
+        .into_iter()
+        .map(|p| grader.to_frame(p))
+        .collect();
+    let d = grader.grade(&line);
+    let failed = failures(&d, &tsp);
+    let pass = failed.is_empty();
+    let verdict = if pass {
+        "PASS".to_string()
+    } else {
+        format!("fail: {}", failed.join(", "))
+    };
+    println!(
+        "| {name} | {} | {secs:.1} | {:.1} ({:.1}) | {:.1} ({:.1}) | {:.2} ({:.2}) | {:.3} | \
+         {:.3} | {:.1} | {verdict} |",
+        g.target.method.name(),
+        d.precision_px,
+        tsp.precision_px,
+        d.recall_px,
+        tsp.recall_px,
+        d.length_diagonals,
+        tsp.length_diagonals,
+        d.overdraw,
+        d.outside,
+        d.turning_per_diagonal,
+    );
+    let tile = with_tile.then(|| Tile {
+        background: grader.frame_image(),
+        marks: Some(grader.edge_image([80, 160, 255, 110])),
+        lines: vec![(line, tiny_skia::Color::BLACK)],
+        title: format!("{name}  {}", if pass { "PASS" } else { "FAIL" }),
+        detail: format!(
+            "prec {:.1} rec {:.1} len {:.2}/{:.2} out {:.2} turn {:.0}{}",
+            d.precision_px,
+            d.recall_px,
+            d.length_diagonals,
+            0.5 * tsp.length_diagonals,
+            d.outside,
+            d.turning_per_diagonal,
+            if pass {
+                String::new()
+            } else {
+                format!(" ({})", failed.join(", "))
+            }
+        ),
+        pass,
+    });
+    Ok(Graded {
+        pass,
+        clip_art: !g.target.is_photo(),
+        secs,
+        tile,
+    })
 }
 
 /// A spiral of 0.1–0.5 mm G1 moves at 3,000 mm/min, like a flattened drawing.
