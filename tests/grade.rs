@@ -230,3 +230,38 @@ fn sld_bench_subject_scores_the_photo_segmentation() {
     assert!(!text.contains("dolphin.png"));
     assert!(text.contains("over 4 segmentations"));
 }
+
+#[test]
+fn sld_bench_generate_variants_grade_the_mirrored_and_smaller_picture() {
+    // The horse has no alpha: its checked mask must be mirrored and shrunk with it, or the
+    // variants could not be graded at all.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sld"))
+        .args([
+            "bench",
+            "generate",
+            "--variants",
+            "--steps",
+            "20",
+            "fixtures/horse.png",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    for name in ["horse.png", "horse.png (mirrored)", "horse.png (at 70 %)"] {
+        let row = text
+            .lines()
+            .find(|l| l.starts_with(&format!("| {name} |")))
+            .unwrap_or_else(|| panic!("no row for {name}:\n{text}"));
+        // Graded against its own subject: the line stays on it.
+        let outside: f64 = row.split('|').nth(8).unwrap().trim().parse().unwrap();
+        assert!(outside < 0.05, "{row}");
+    }
+    assert!(text.contains("of 1 pass"), "{text}");
+    assert!(text.contains("\nmirrored: "), "{text}");
+    assert!(text.contains("\nat 70 %: "), "{text}");
+}
