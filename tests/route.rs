@@ -1,8 +1,8 @@
 //! Route initialization and the subject's parts, on images written to disk and decoded: the
 //! route visits every chosen fragment exactly once, a two-part image is drawn in both parts,
 //! a thin bar is drawn as its outline, the line is attracted to edges the route did not
-//! choose (so bridges settle onto them), a user's mask of the wrong size is a clear error, and
-//! the bending energy's gradient is exact.
+//! choose (so bridges settle onto them), a user's mask of the wrong size is a clear error, the
+//! bending energy's gradient is exact, and `sld bench route` plans a route to its goal.
 
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -313,4 +313,42 @@ fn the_line_is_attracted_to_edges_the_route_did_not_choose() {
         "attraction {:.2} per px",
         pull / length
     );
+}
+
+#[test]
+fn sld_bench_route_times_the_parts_of_a_route_it_plans_to_its_goal() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sld"))
+        .args(["bench", "route", "fixtures/zebra.png"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let row = text
+        .lines()
+        .find(|l| l.starts_with("| zebra.png |"))
+        .unwrap_or_else(|| panic!("no row for the zebra:\n{text}"));
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    let (fragments, chosen): (usize, usize) =
+        (cells[2].parse().unwrap(), cells[3].parse().unwrap());
+    assert!(0 < chosen && chosen < fragments, "{row}");
+    // "3296 (5840)": the route's length and TSP art's; the route comes within 2 % of its goal.
+    let lengths: Vec<f64> = cells[4]
+        .split(|c: char| c == '(' || c == ')' || c.is_whitespace())
+        .filter_map(|s| s.parse().ok())
+        .collect();
+    let goal = route::route_goal(lengths[1], GenerateParams::default().detail);
+    assert!(
+        (lengths[0] - goal).abs() <= 0.02 * goal,
+        "{row}: goal {goal:.0}"
+    );
+    // Three timings (trace, TSP art, choose and route), each a number of milliseconds.
+    assert!(
+        cells[5..8].iter().all(|t| t.parse::<f64>().is_ok()),
+        "{row}"
+    );
+    assert!(text.contains("choose and route: median"), "{text}");
 }

@@ -35,6 +35,13 @@ pub enum Bench {
         #[arg(required = true)]
         images: Vec<PathBuf>,
     },
+    /// The route initialization's parts, timed apart on each image at the default detail:
+    /// tracing the edge fragments, the TSP-art tour that sets the route's length, and choosing
+    /// the fragments and routing the line through them (`route::choose_and_plan`).
+    Route {
+        #[arg(required = true)]
+        images: Vec<PathBuf>,
+    },
     /// Estimator throughput: parse and plan a synthetic job of short moves.
     Estimate {
         /// Lines of G-code.
@@ -164,6 +171,7 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             knobs,
         } => bench_generate(&images, sheet.as_deref(), variants, &knobs),
         Bench::Subject { images } => bench_subject(&images),
+        Bench::Route { images } => bench_route(&images),
         Bench::Tour { sizes } => bench_tour(&sizes),
         Bench::Fit { drawings } => bench_fit(&drawings),
         Bench::Estimate { lines } => bench_estimate(lines),
@@ -508,6 +516,50 @@ fn grade_drawing(
         secs,
         tile,
     })
+}
+
+fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
+    use generate::{edge_graph, route};
+    let params = GenerateParams::default();
+    println!(
+        "| image | fragments | chosen | route length (TSP art) px | trace (ms) | TSP art (ms) | \
+         choose and route (ms) |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let mut times = Vec::new();
+    for image in images {
+        let (target, name, _) =
+            generate::load_target(&Source::Image(image.clone()), &params.subject)?;
+        let started = Instant::now();
+        let fragments = edge_graph::trace(&target);
+        let trace_ms = started.elapsed().as_secs_f64() * 1e3;
+        let started = Instant::now();
+        let tsp_art = route::tsp_art_length(&target);
+        let tsp_ms = started.elapsed().as_secs_f64() * 1e3;
+        let started = Instant::now();
+        let (chosen, line) = route::choose_and_plan(
+            &target,
+            &fragments,
+            tsp_art,
+            params.detail,
+            route::RouteEnds::Free,
+        );
+        let route_ms = started.elapsed().as_secs_f64() * 1e3;
+        times.push(route_ms);
+        println!(
+            "| {name} | {} | {} | {:.0} ({tsp_art:.0}) | {trace_ms:.1} | {tsp_ms:.0} | {route_ms:.1} |",
+            fragments.len(),
+            chosen.len(),
+            sld::curve::polyline_length(&line),
+        );
+    }
+    times.sort_by(f64::total_cmp);
+    println!(
+        "\nchoose and route: median {:.1} ms, at most {:.1} ms",
+        times.get(times.len() / 2).copied().unwrap_or(0.0),
+        times.last().copied().unwrap_or(0.0)
+    );
+    Ok(())
 }
 
 /// A spiral of 0.1–0.5 mm G1 moves at 3,000 mm/min, like a flattened drawing.

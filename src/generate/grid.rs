@@ -93,9 +93,14 @@ impl PointGrid {
                     }
                 }
             }
-            // Every unvisited cell is at least `ring · cell` away from q's cell.
+            // Every unvisited cell lies outside the square of rings searched so far, so at
+            // least as far from q as that square's nearest side (at least `ring · cell`).
             if let Some((_, b)) = best {
-                let reach = ring as f64 * self.cell;
+                let lo =
+                    self.origin + DVec2::new((cx - ring) as f64, (cy - ring) as f64) * self.cell;
+                let hi = lo + DVec2::splat((2 * ring + 1) as f64 * self.cell);
+                let margin = (q - lo).min(hi - q).min_element();
+                let reach = margin.max(ring as f64 * self.cell);
                 if reach * reach >= b {
                     break;
                 }
@@ -130,4 +135,35 @@ fn ring_cells(cx: i64, cy: i64, r: i64) -> impl Iterator<Item = (i64, i64)> {
     });
     let centre = std::iter::once((cx, cy)).filter(move |_| r == 0);
     centre.chain(side.filter(move |_| r > 0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::rng::Rng;
+
+    /// The early stop must never skip a nearer point: against a scan of every point, for
+    /// clustered and spread points and queries inside, on the border of and far outside the grid.
+    #[test]
+    fn nearest_agrees_with_a_scan_of_every_point() {
+        let mut rng = Rng::new(7);
+        for (count, cell) in [(1, 3.0), (40, 5.0), (500, 2.0), (500, 40.0)] {
+            let points: Vec<DVec2> = (0..count)
+                .map(|k| {
+                    let spread = if k % 3 == 0 { 100.0 } else { 10.0 };
+                    DVec2::new(rng.uniform() * spread, rng.uniform() * spread)
+                })
+                .collect();
+            let grid = PointGrid::new(&points, cell);
+            for _ in 0..2000 {
+                let q = DVec2::new(rng.uniform() * 300.0 - 100.0, rng.uniform() * 300.0 - 100.0);
+                let scan = points
+                    .iter()
+                    .map(|p| p.distance_squared(q))
+                    .fold(f64::INFINITY, f64::min);
+                let (_, found) = grid.nearest(&points, q).expect("points");
+                assert_eq!(found, scan, "query {q} among {count} points, cell {cell}");
+            }
+        }
+    }
 }

@@ -344,7 +344,8 @@ pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs,
             }
         }
     };
-    let (chosen, line) = route::choose_and_plan(target, &fragments, detail, route_ends);
+    let tsp_art = route::tsp_art_length(target);
+    let (chosen, line) = route::choose_and_plan(target, &fragments, tsp_art, detail, route_ends);
     if chosen.is_empty() {
         return Err(GenerateError::Parameter(
             "no edge fragment to draw at this --detail".into(),

@@ -169,14 +169,16 @@ pub const ROUTE_SHARE: f64 = 1.12;
 /// with a few details, 30 % on line art of many separate strokes), so the first selection
 /// assumes [`BRIDGE_SHARE`], and each further round re-selects with the bridges the last plan
 /// measured, until the route is within [`GOAL_TOLERANCE`] of the goal or the choice stops
-/// changing. The outline is always drawn, whatever its length.
+/// changing. The outline is always drawn, whatever its length. `tsp_art` is the subject's
+/// [`tsp_art_length`], which sets the goal (computed apart: it takes longer than the rest).
 pub fn choose_and_plan(
     target: &Target,
     fragments: &[Fragment],
+    tsp_art: f64,
     detail: f64,
     ends: RouteEnds,
 ) -> (Vec<usize>, Vec<DVec2>) {
-    let goal = route_goal(tsp_art_length(target), detail);
+    let goal = route_goal(tsp_art, detail);
     let length_of = |chosen: &[usize]| chosen.iter().map(|&i| fragments[i].length).sum::<f64>();
     let bar = salience_bar(target);
     let mut chosen = select(fragments, detail, bar, (1.0 - BRIDGE_SHARE) * goal);
@@ -270,6 +272,8 @@ struct Port {
 
 struct Planner<'a> {
     fragments: Vec<&'a Fragment>,
+    /// Each fragment's bounding box (min, max corner), for lower bounds on bridges to a loop.
+    boxes: Vec<(DVec2, DVec2)>,
     /// Canvas pixels inside the subject (its own pixels, slightly grown).
     inside: Vec<bool>,
 }
@@ -368,9 +372,16 @@ impl Planner<'_> {
         if !self.closed(&v) {
             return v;
         }
-        let m = self.points(&v).len() - 1;
+        let pts = self.points(&v);
+        let m = pts.len() - 1;
         let mut best = (f64::INFINITY, v);
         for port in (0..m).step_by(PORT_STEP) {
+            // Both bridges are at least their straight lengths to this port.
+            let bound = before.map_or(0.0, |b| b.at.distance(pts[port]))
+                + after.map_or(0.0, |a| pts[port].distance(a.at));
+            if bound >= best.0 {
+                continue;
+            }
             for forward in [true, false] {
                 let c = Visit { port, forward, ..v };
                 let cost = before.map_or(0.0, |b| self.bridge(b, self.entry(&c)))
@@ -381,6 +392,21 @@ impl Planner<'_> {
             }
         }
         best.1
+    }
+
+    /// A lower bound on the bridges from `before` into `v` and from `v` on to `after`, whatever
+    /// port a loop is entered at: a bridge costs at least its straight length, and a loop is
+    /// entered and left at one point of its bounding box. It lets the search skip, exactly, the
+    /// candidates that cannot beat the best found so far without pricing their ports.
+    fn reach_bound(&self, v: &Visit, before: Option<Port>, after: Option<Port>) -> f64 {
+        if self.closed(v) {
+            let (lo, hi) = self.boxes[v.fragment];
+            let to_box = |q: DVec2| q.distance(q.clamp(lo, hi));
+            before.map_or(0.0, |b| to_box(b.at)) + after.map_or(0.0, |a| to_box(a.at))
+        } else {
+            before.map_or(0.0, |b| b.at.distance(self.entry(v).at))
+                + after.map_or(0.0, |a| self.exit(v).at.distance(a.at))
+        }
     }
 
     fn total(&self, route: &[Visit]) -> f64 {
@@ -418,8 +444,18 @@ pub fn plan(
     let pinned = !pins.is_empty();
     let first_free = usize::from(pinned);
     frags.splice(0..0, pins.iter());
+    let boxes = frags
+        .iter()
+        .map(|f| {
+            f.points.iter().fold(
+                (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+                |(lo, hi), &q| (lo.min(q), hi.max(q)),
+            )
+        })
+        .collect();
     let planner = Planner {
         fragments: frags,
+        boxes,
         inside: dilate(&target.opaque, CANVAS, 4),
     };
     if planner.fragments.len() <= first_free {
@@ -481,15 +517,15 @@ fn greedy(p: &Planner, pinned: bool) -> Vec<Visit> {
         let mut best = (f64::INFINITY, 0, visit(todo[0]));
         for (k, &i) in todo.iter().enumerate() {
             for forward in [true, false] {
-                let v = p.best_port(
-                    Visit {
-                        fragment: i,
-                        forward,
-                        port: 0,
-                    },
-                    Some(from),
-                    None,
-                );
+                let v = Visit {
+                    fragment: i,
+                    forward,
+                    port: 0,
+                };
+                if p.reach_bound(&v, Some(from), None) >= best.0 {
+                    continue;
+                }
+                let v = p.best_port(v, Some(from), None);
                 let c = p.bridge(from, p.entry(&v));
                 if c < best.0 {
                     best = (c, k, v);
@@ -518,20 +554,40 @@ fn improve(p: &Planner, route: &mut Vec<Visit>, pinned: bool) {
     for _round in 0..20 {
         let before = p.total(route);
         // 2-opt: reverse route[i..=j].
+        // into[k]: the bridge into route[k] (none into the first), kept current across
+        // reversals, so a pair is priced from two cached bridges and a straight-line bound.
+        let bridges_into = |r: &[Visit]| -> Vec<f64> {
+            (0..=r.len())
+                .map(|k| {
+                    if k == 0 || k == r.len() {
+                        0.0
+                    } else {
+                        p.bridge(p.exit(&r[k - 1]), p.entry(&r[k]))
+                    }
+                })
+                .collect()
+        };
+        let mut into = bridges_into(route);
         let mut improved = true;
         while improved {
             improved = false;
             for i in lo..hi {
                 for j in i..hi {
                     let (a, b) = (exit_of(route, i), entry_of(route, j));
-                    let old = link(a, Some(p.entry(&route[i]))) + link(Some(p.exit(&route[j])), b);
+                    let old = into[i] + into[j + 1];
                     let (ri, rj) = (p.reversed(&route[i]), p.reversed(&route[j]));
+                    let bound = a.map_or(0.0, |a| a.at.distance(p.entry(&rj).at))
+                        + b.map_or(0.0, |b| p.exit(&ri).at.distance(b.at));
+                    if bound >= old - 1e-9 {
+                        continue;
+                    }
                     let new = link(a, Some(p.entry(&rj))) + link(Some(p.exit(&ri)), b);
                     if new < old - 1e-9 {
                         route[i..=j].reverse();
                         for v in &mut route[i..=j] {
                             v.forward = !v.forward;
                         }
+                        into = bridges_into(route);
                         improved = true;
                     }
                 }
@@ -550,13 +606,23 @@ fn improve(p: &Planner, route: &mut Vec<Visit>, pinned: bool) {
                 (0, rest.len() + 1)
             };
             let mut best = (removed - 1e-9, None);
+            // A loop's best port is sought both ways round at once.
+            let ways = if p.closed(&v) {
+                vec![v]
+            } else {
+                vec![v, p.reversed(&v)]
+            };
             for pos in rlo..rhi {
                 let before = (pos > 0).then(|| p.exit(&rest[pos - 1]));
                 let after = (pos < rest.len()).then(|| p.entry(&rest[pos]));
-                for w in [v, p.reversed(&v)] {
+                let base = link(before, after);
+                for &w in &ways {
+                    if p.reach_bound(&w, before, after) - base >= best.0 {
+                        continue;
+                    }
                     let w = p.best_port(w, before, after);
-                    let added = link(before, Some(p.entry(&w))) + link(Some(p.exit(&w)), after)
-                        - link(before, after);
+                    let added =
+                        link(before, Some(p.entry(&w))) + link(Some(p.exit(&w)), after) - base;
                     if added < best.0 {
                         best = (added, Some((pos, w)));
                     }
