@@ -159,7 +159,7 @@ fn the_contact_sheet_is_written_and_reads_back() {
         .enumerate()
         .map(|(k, name)| Tile {
             background: g.frame_image(),
-            marks: Some(g.edge_image([80, 160, 255, 110])),
+            marks: Some(g.edge_image(&circle(&g, 99.5), [80, 160, 255, 110], [255, 0, 0, 255])),
             lines: vec![(circle(&g, 60.0 + 10.0 * k as f64), tiny_skia::Color::BLACK)],
             title: format!("{name} PASS"),
             detail: "prec 1.0".into(),
@@ -182,6 +182,23 @@ fn the_contact_sheet_is_written_and_reads_back() {
         })
     };
     assert!(reddish(200, 0) && !reddish(0, 0));
+}
+
+#[test]
+fn the_sheets_edges_show_which_the_line_misses() {
+    let g = grader();
+    let (near, far) = ([0, 0, 255, 255], [255, 0, 0, 255]);
+    let count = |img: &RgbaImage, rgba: [u8; 4]| img.pixels().filter(|p| p.0 == rgba).count();
+    // Along the outline every edge is near the line; a circle 40 px (93 frame px) inside
+    // misses all of them; a half circle misses the other half.
+    let along = g.edge_image(&circle(&g, 99.5), near, far);
+    assert!(count(&along, near) > 1000 && count(&along, far) == 0);
+    let inside = g.edge_image(&circle(&g, 60.0), near, far);
+    assert!(count(&inside, near) == 0 && count(&inside, far) > 1000);
+    let half = &circle(&g, 99.5)[..=360];
+    let split = g.edge_image(half, near, far);
+    let (n, f) = (count(&split, near) as f64, count(&split, far) as f64);
+    assert!((n / (n + f) - 0.5).abs() < 0.05, "{n} near, {f} far");
 }
 
 #[test]

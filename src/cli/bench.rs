@@ -491,7 +491,7 @@ fn grade_drawing(
     );
     let tile = with_tile.then(|| Tile {
         background: grader.frame_image(),
-        marks: Some(grader.edge_image([80, 160, 255, 110])),
+        marks: Some(grader.edge_image(&line, [80, 160, 255, 110], [255, 40, 0, 200])),
         lines: vec![(line, tiny_skia::Color::BLACK)],
         title: format!("{name}  {}", if pass { "PASS" } else { "FAIL" }),
         detail: format!(

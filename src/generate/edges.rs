@@ -99,6 +99,13 @@ const LIGHT_NEAR_DARK: f64 = 12.0;
 const LIGHT_FIGURE: f64 = 1.5;
 /// A colour step within this distance of a stroke's ink is the stroke's side.
 const STEP_NEAR_STROKE: u8 = 2;
+/// The far side of the outline's own ink, this far (px) or more from the outline, is an edge
+/// of its own: the inside of a thick frame (the sign's border, about 7 px wide on the canvas,
+/// whose inner side the grading's recall counts 8 frame px from the outline; drawing it took
+/// the sign's recall from 7.8 to 5.8 px). A cartoon's outline of 2–5 px stays one line. At 6,
+/// like the route's [`super::route`] parallel distance, a thinner frame's inside would be
+/// rejected as running alongside the outline anyway.
+const INNER_SIDE_PX: f64 = 6.0;
 
 /// An edge map: each canvas pixel's kind and its strength (the luminance contrast across it,
 /// 0–1; 1 for the outline), which weighs how salient its fragment is.
@@ -181,9 +188,16 @@ pub fn edge_map(
         stroke_ink[i] = (dark[i] && dark_kept) || (light[i] && light_kept);
     }
     let stroke_ink = dilate(&stroke_ink, n, STEP_NEAR_STROKE);
+    // A step at a stroke's ink is the side of a line drawn there: of a stroke's centre line,
+    // or of the outline that draws a contour's ink — unless it lies [`INNER_SIDE_PX`] or more
+    // from the outline with no centre line near, the inner side of a thick frame.
+    let to_lines = distance_field(&lines, n);
+    let stroke_reach = f64::from(strokes.radius + STEP_NEAR_STROKE);
     let interior: Vec<bool> = (0..n * n)
         .map(|i| {
-            let step = canny[i] && !stroke_ink[i];
+            let drawn_beside =
+                to_outline.data[i] < INNER_SIDE_PX || to_lines.data[i] <= stroke_reach;
+            let step = canny[i] && !(stroke_ink[i] && drawn_beside);
             (step || lines[i]) && grown[i]
         })
         .collect();
@@ -372,6 +386,47 @@ mod tests {
         rows.flat_map(|y| (x - 3..=x + 3).map(move |u| y * n + u))
             .filter(|&i| map.kinds[i] == Edge::Interior)
             .count()
+    }
+
+    #[test]
+    fn a_thick_frames_inner_side_is_an_edge_a_thin_outlines_is_not() {
+        let n = CANVAS;
+        // A pink panel inside a dark frame, `width` px wide, that is the subject's edge.
+        let map = |width: usize| {
+            let inside = |x: usize, y: usize| (60..452).contains(&x) && (60..452).contains(&y);
+            let panel = |x: usize, y: usize| {
+                (60 + width..452 - width).contains(&x) && (60 + width..452 - width).contains(&y)
+            };
+            let mut gray = Field::new(n, n);
+            for i in 0..n * n {
+                let (x, y) = (i % n, i / n);
+                gray.data[i] = match (inside(x, y), panel(x, y)) {
+                    (false, _) => 1.0,
+                    (true, true) => 0.75,
+                    (true, false) => 0.2,
+                };
+            }
+            let mask: Vec<bool> = (0..n * n).map(|i| inside(i % n, i / n)).collect();
+            edge_map(
+                &gray,
+                &mask,
+                &mask,
+                &vec![false; n * n],
+                EdgeSettings::DEFAULT,
+            )
+        };
+        // Steps along the left side of the panel, rows 150..350.
+        let thick = map(10);
+        assert!(
+            steps_near(&thick, 70, 150..350, n) > 150,
+            "the inside of a 10 px frame"
+        );
+        let thin = map(4);
+        assert_eq!(
+            steps_near(&thin, 64, 150..350, n),
+            0,
+            "a 4 px outline is drawn once"
+        );
     }
 
     #[test]

@@ -275,12 +275,34 @@ impl Grader {
         })
     }
 
-    /// The salient edges in `rgba` on a transparent image of the frame, for contact sheets.
-    pub fn edge_image(&self, rgba: [u8; 4]) -> RgbaImage {
+    /// The salient edges on a transparent image of the frame, for contact sheets: in `near`
+    /// where they lie within the recall bar ([`criteria::RECALL_PX`]) of `line` (frame px), in
+    /// `far` where the line misses them — what a recall figure is made of, shown where it is.
+    pub fn edge_image(&self, line: &[DVec2], near: [u8; 4], far: [u8; 4]) -> RgbaImage {
+        let distance = self.line_distance(line);
         RgbaImage::from_fn(self.width as u32, self.height as u32, |x, y| {
-            let on = self.edges[y as usize * self.width + x as usize];
-            image::Rgba(if on { rgba } else { [0; 4] })
+            let i = y as usize * self.width + x as usize;
+            image::Rgba(
+                match (self.edges[i], distance.data[i] > criteria::RECALL_PX) {
+                    (false, _) => [0; 4],
+                    (true, false) => near,
+                    (true, true) => far,
+                },
+            )
         })
+    }
+
+    /// Distance (frame px) from every pixel of the frame to `line`, rasterized at half-pixel
+    /// steps.
+    fn line_distance(&self, line: &[DVec2]) -> Field {
+        let mut on_line = vec![false; self.width * self.height];
+        for p in resample(line, 0.5) {
+            let (x, y) = (p.x.floor(), p.y.floor());
+            if x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height {
+                on_line[y as usize * self.width + x as usize] = true;
+            }
+        }
+        distance_field(&on_line, self.width)
     }
 
     /// The frame's diagonal, px.
@@ -298,15 +320,7 @@ impl Grader {
             .map(|&p| self.edge_distance.sample(p))
             .sum::<f64>()
             / fine.len() as f64;
-        // Distance from every pixel to the line: the line rasterized at half-pixel steps.
-        let mut on_line = vec![false; self.width * self.height];
-        for p in resample(line, 0.5) {
-            let (x, y) = (p.x.floor(), p.y.floor());
-            if x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height {
-                on_line[y as usize * self.width + x as usize] = true;
-            }
-        }
-        let line_distance = distance_field(&on_line, self.width);
+        let line_distance = self.line_distance(line);
         let (sum, count) = self
             .edges
             .iter()
