@@ -2,12 +2,15 @@
 //! known, the TSP-art baseline, the pass criteria, the grading subject's sources and errors,
 //! and the contact sheet read back from disk.
 
+mod support;
+
 use std::path::Path;
 
 use glam::DVec2;
 use image::{Rgba, RgbaImage};
 use sld::drawing::sheet::{self, Tile};
 use sld::generate::grade::{Grade, GradeError, Grader, failures, mask_iou, mask_path};
+use support::sld_stdout;
 
 /// A black disc of radius 100 at (150, 150) on a transparent 300 × 300 image.
 fn disc() -> RgbaImage {
@@ -217,21 +220,12 @@ fn masks_are_compared_by_intersection_over_union() {
 #[test]
 fn sld_bench_subject_scores_the_photo_segmentation() {
     // The horse has no alpha: it is segmented, against its checked mask, in four framings.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sld"))
-        .args([
-            "bench",
-            "subject",
-            "fixtures/horse.png",
-            "fixtures/dolphin.png",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = sld_stdout(&[
+        "bench",
+        "subject",
+        "fixtures/horse.png",
+        "fixtures/dolphin.png",
+    ]);
     let row = text
         .lines()
         .find(|l| l.starts_with("| horse.png"))
@@ -252,23 +246,14 @@ fn sld_bench_subject_scores_the_photo_segmentation() {
 fn sld_bench_generate_variants_grade_the_mirrored_and_smaller_picture() {
     // The horse has no alpha: its checked mask must be mirrored and shrunk with it, or the
     // variants could not be graded at all.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sld"))
-        .args([
-            "bench",
-            "generate",
-            "--variants",
-            "--steps",
-            "20",
-            "fixtures/horse.png",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = sld_stdout(&[
+        "bench",
+        "generate",
+        "--variants",
+        "--steps",
+        "20",
+        "fixtures/horse.png",
+    ]);
     for name in ["horse.png", "horse.png (mirrored)", "horse.png (at 70 %)"] {
         let row = text
             .lines()

@@ -4,6 +4,8 @@
 //! choose (so bridges settle onto them), a user's mask of the wrong size is a clear error, the
 //! bending energy's gradient is exact, and `sld bench route` plans a route to its goal.
 
+mod support;
+
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
@@ -317,16 +319,7 @@ fn the_line_is_attracted_to_edges_the_route_did_not_choose() {
 
 #[test]
 fn sld_bench_route_times_the_parts_of_a_route_it_plans_to_its_goal() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sld"))
-        .args(["bench", "route", "fixtures/zebra.png"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = support::sld_stdout(&["bench", "route", "fixtures/zebra.png"]);
     let row = text
         .lines()
         .find(|l| l.starts_with("| zebra.png |"))

@@ -222,8 +222,8 @@ fn bench_sds(dir: &std::path::Path, prompt: &str, steps: usize) -> anyhow::Resul
         let _noise = tch::no_grad(|| sds.model.predict_noise(&both, 500));
         unet_secs.push(t.elapsed().as_secs_f64());
     }
-    step_secs.sort_by(f64::total_cmp);
-    unet_secs.sort_by(f64::total_cmp);
+    let step_median = sort_for_median(&mut step_secs);
+    let unet_median = sort_for_median(&mut unet_secs);
     println!(
         "| model | latents | load (s) | SDS step, median (s) | min–max (s) | UNet forward, batch 2 (s) | threads |"
     );
@@ -232,13 +232,20 @@ fn bench_sds(dir: &std::path::Path, prompt: &str, steps: usize) -> anyhow::Resul
         "| {} | {:?} | {load:.1} | {:.2} | {:.2}–{:.2} | {:.2} | {} |",
         dir.file_name().unwrap_or_default().to_string_lossy(),
         latents.size(),
-        step_secs[steps / 2],
+        step_median,
         step_secs[0],
         step_secs[steps - 1],
-        unet_secs[steps / 2],
+        unet_median,
         tch::get_num_threads()
     );
     Ok(())
+}
+
+/// Sorts `values` (so a caller can read the least and the most) and returns the median — the
+/// upper one of an even count, 0 for none.
+fn sort_for_median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values.get(values.len() / 2).copied().unwrap_or(0.0)
 }
 
 fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
@@ -325,7 +332,6 @@ fn bench_generate(
         }
         tallies.push((kind, tally));
     }
-    times.sort_by(f64::total_cmp);
     let (_, originals) = tallies[0];
     println!(
         "\n{} of {} pass ({} of {} clip art); median time {:.1} s",
@@ -333,7 +339,7 @@ fn bench_generate(
         originals.images,
         originals.clip_art_passed,
         originals.clip_art,
-        times.get(times.len() / 2).copied().unwrap_or(0.0)
+        sort_for_median(&mut times)
     );
     for (kind, t) in &tallies[1..] {
         println!(
@@ -553,10 +559,9 @@ fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
             sld::curve::polyline_length(&line),
         );
     }
-    times.sort_by(f64::total_cmp);
+    let median = sort_for_median(&mut times);
     println!(
-        "\nchoose and route: median {:.1} ms, at most {:.1} ms",
-        times.get(times.len() / 2).copied().unwrap_or(0.0),
+        "\nchoose and route: median {median:.1} ms, at most {:.1} ms",
         times.last().copied().unwrap_or(0.0)
     );
     Ok(())

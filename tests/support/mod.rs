@@ -1,4 +1,5 @@
-//! A real `sld studio` process for the studio's tests: started on a free port, its address read
+//! The real `sld` binary for tests: [`sld_stdout`] runs a command to success, and a real
+//! `sld studio` process for the studio's tests is started on a free port, its address read
 //! from what it prints, killed when dropped.
 
 #![allow(dead_code)]
@@ -6,6 +7,21 @@
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::process::{Child, Command, Stdio};
+
+/// Runs `sld ARGS`, asserts it succeeded (its stderr as the message) and returns its stdout.
+pub fn sld_stdout(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_sld"))
+        .args(args)
+        .output()
+        .expect("sld runs");
+    assert!(
+        out.status.success(),
+        "sld {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
 
 pub struct Studio {
     child: Child,
