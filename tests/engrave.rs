@@ -1,7 +1,8 @@
 //! `sld engrave`, `sld stream`, `sld sim` and `sld ports` as a user runs them: separate
 //! processes talking over a real pseudo-terminal.
 
-use std::io::{BufRead, BufReader};
+mod support;
+
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -11,6 +12,7 @@ use sld::grbl::device::{DeviceConfig, Faults};
 use sld::grbl::job::Job;
 use sld::grbl::sim::{Sim, SimOptions};
 use sld::machine::Profile;
+use support::SimProcess;
 
 fn sld(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_sld"))
@@ -21,56 +23,6 @@ fn sld(args: &[&str]) -> Output {
 
 fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
-}
-
-/// `sld sim` in its own process, and the lines it prints.
-struct SimProcess {
-    child: Child,
-    lines: std::sync::mpsc::Receiver<String>,
-    port: String,
-}
-
-impl SimProcess {
-    fn start(args: &[&str]) -> SimProcess {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_sld"))
-            .arg("sim")
-            .args(args)
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("sld sim starts");
-        let stdout = child.stdout.take().unwrap();
-        let (tx, lines) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    return;
-                }
-            }
-        });
-        let first = lines.recv_timeout(Duration::from_secs(10)).unwrap();
-        let port = first.strip_prefix("port: ").expect(&first).to_string();
-        SimProcess { child, lines, port }
-    }
-
-    /// Waits for a line containing `needle`.
-    fn wait_for(&self, needle: &str) -> String {
-        let end = Instant::now() + Duration::from_secs(20);
-        while Instant::now() < end {
-            if let Ok(line) = self.lines.recv_timeout(Duration::from_millis(200))
-                && line.contains(needle)
-            {
-                return line;
-            }
-        }
-        panic!("sld sim never printed {needle:?}");
-    }
-}
-
-impl Drop for SimProcess {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
 }
 
 /// The lines `sld export --format gcode` writes for the same job, as the driver sends them.
@@ -96,7 +48,7 @@ fn exported_lines(dir: &std::path::Path, extra: &[&str]) -> usize {
 
 #[test]
 fn engrave_streams_a_drawing_to_sld_sim() {
-    let sim = SimProcess::start(&["--machine", "ortur-lm2-pro", "--time-scale", "50"]);
+    let sim = SimProcess::start_with(&["--machine", "ortur-lm2-pro", "--time-scale", "50"]);
     let out = sld(&[
         "engrave",
         "fixtures/horse.sld.json",
@@ -292,4 +244,37 @@ fn a_second_ctrl_c_exits_at_once_after_the_feed_hold() {
 fn ports_lists_without_failing() {
     let out = sld(&["ports"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
+}
+
+#[test]
+fn a_machine_work_origin_that_puts_the_job_off_the_bed_refuses_it_before_a_line_moves() {
+    let sim = SimProcess::start_with(&["--machine", "ortur-lm2-pro", "--time-scale", "50"]);
+    // Someone set the work origin at X350 (G54 lives in the controller's EEPROM).
+    let dir = tempfile::tempdir().unwrap();
+    let origin = dir.path().join("origin.gcode");
+    std::fs::write(&origin, "G0 X350 Y0\nG10 L20 P1 X0 Y0\n").unwrap();
+    let out = sld(&[
+        "stream",
+        origin.to_str().unwrap(),
+        "--machine",
+        "ortur-lm2-pro",
+        "--port",
+        &sim.port,
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let before = sim.accepted().len();
+    // The horse at 100 mm fits the 400 mm bed from X0, not from X350.
+    let out = sld(&[
+        "engrave",
+        "fixtures/horse.sld.json",
+        "--machine",
+        "ortur-lm2-pro",
+        "--port",
+        &sim.port,
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    assert!(err.contains("leaves the 400 x 430 mm bed"), "{err}");
+    assert!(err.contains("work origin is at X350.000"), "{err}");
+    assert_eq!(sim.accepted().len(), before, "nothing was sent");
 }

@@ -57,6 +57,7 @@ fn settings() -> GrblSettings {
             z: 250.0,
         },
         stepper_idle_lock_ms: 25,
+        homing: false,
     }
 }
 

@@ -1,15 +1,14 @@
 //! `sld studio`'s HTTP API end to end, against a real server process: upload, a drawing with
 //! its progress events equal to `sld generate`'s file, cancel, exports equal to `sld export`'s
-//! bytes, a stream to the studio's simulator with hold, resume and stop, and forged requests
-//! refused.
+//! bytes, forged requests refused, and bad uploads and options refused with messages that name
+//! the limit and never a server path. (The control panel and Send: `tests/studio_control.rs`.)
 
 mod support;
 
 use std::process::Command;
-use std::time::{Duration, Instant};
 
 use serde_json::json;
-use support::Studio;
+use support::{Studio, png_claiming};
 
 fn sld(args: &[&str]) {
     let o = Command::new(env!("CARGO_BIN_EXE_sld"))
@@ -219,10 +218,61 @@ fn forged_and_bad_requests_are_refused() {
         .unwrap();
     assert_eq!(r.status().as_u16(), 400);
     let big = vec![0u8; 21 * 1024 * 1024];
-    let r = Studio::agent()
+    let mut r = Studio::agent()
         .post(&format!("{}/api/images?name=big.png", studio.url))
-        .send(&big[..]);
-    assert!(r.is_err() || r.unwrap().status().as_u16() == 413);
+        .send(&big[..])
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 413);
+    let said = r.body_mut().read_to_string().unwrap();
+    assert!(said.contains("20 MB"), "{said}");
+    // A small file that claims a huge image: refused from its header, the limit named.
+    let mut r = Studio::agent()
+        .post(&format!("{}/api/images?name=huge.png", studio.url))
+        .send(&png_claiming(20_000, 20_000)[..])
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 413);
+    let said = r.body_mut().read_to_string().unwrap();
+    assert!(
+        said.contains("40 megapixels") && said.contains("20000 × 20000"),
+        "{said}"
+    );
+    // An image that cannot be decoded: the message names the upload, not where it is kept.
+    let mut broken = std::fs::read("fixtures/horse.png").unwrap();
+    broken.truncate(4000);
+    let broken_image = {
+        let mut r = Studio::agent()
+            .post(&format!("{}/api/images?name=broken.png", studio.url))
+            .send(&broken[..])
+            .unwrap();
+        assert_eq!(r.status().as_u16(), 200);
+        let v: serde_json::Value =
+            serde_json::from_str(&r.body_mut().read_to_string().unwrap()).unwrap();
+        v["image"].as_u64().unwrap()
+    };
+    let job = studio.json("/api/draw", &json!({ "image": broken_image }))["job"]
+        .as_u64()
+        .unwrap();
+    let events = studio.events(&format!("/api/draw/{job}/events"), |e, _| {
+        matches!(e, "done" | "error" | "cancelled")
+    });
+    let (kind, frame) = events.last().unwrap();
+    assert_eq!(kind, "error");
+    let message = frame["message"].as_str().unwrap();
+    assert!(message.contains("broken.png"), "{message}");
+    assert!(
+        !message.contains("/tmp") && !message.contains("sld-studio"),
+        "{message}"
+    );
+    // A bad number: one sentence naming the option, no usage text.
+    let horse = studio.upload("fixtures/horse.png", "horse.png");
+    let (status, text) = studio.post_json(
+        "/api/draw",
+        &json!({ "image": horse, "options": { "steps": -5 } }),
+    );
+    assert_eq!(status, 400);
+    let said = String::from_utf8_lossy(&text);
+    assert!(said.contains("--steps") && said.contains("-5"), "{said}");
+    assert!(!said.contains("Usage") && !said.contains("tip:"), "{said}");
     let image = studio.upload("fixtures/horse.png", "../../etc/passwd");
     let (status, text) = studio.post_json(
         "/api/draw",
@@ -234,79 +284,6 @@ fn forged_and_bad_requests_are_refused() {
         &json!({ "drawing": 1, "machine": "/etc/machine.toml" }),
     );
     assert!(status == 400 || status == 404);
-}
-
-fn wait_for(
-    studio: &Studio,
-    what: &str,
-    ok: impl Fn(&serde_json::Value) -> bool,
-) -> serde_json::Value {
-    let end = Instant::now() + Duration::from_secs(60);
-    loop {
-        let (_, text) = studio.get("/api/send");
-        let s: serde_json::Value = serde_json::from_str(&text).unwrap();
-        if ok(&s) {
-            return s;
-        }
-        assert!(Instant::now() < end, "waiting for {what}: {s}");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-#[test]
-fn a_job_streams_to_the_simulator_holds_resumes_and_stops() {
-    let studio = Studio::start();
-    let image = studio.upload("fixtures/horse.png", "horse.png");
-    let (_, drawing) = draw(&studio, image, json!({ "steps": 30 }));
-    // Real time: the job takes about a minute, long enough to hold, resume and stop.
-    let port = studio.json(
-        "/api/sim",
-        &json!({ "machine": "generic-grbl-laser", "time_scale": 1 }),
-    )["port"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let (_, ports) = studio.get("/api/ports");
-    assert!(ports.contains(&port), "{ports}");
-    let send = json!({ "drawing": drawing, "machine": "generic-grbl-laser", "port": port, "options": { "width-mm": 60 } });
-    studio.json("/api/send", &send);
-    wait_for(&studio, "running", |s| {
-        s["state"] == "running" && s["acked"].as_u64() > Some(0)
-    });
-    // One stream at a time.
-    let (status, _) = studio.post_json("/api/send", &send);
-    assert_eq!(status, 409);
-    studio.json("/api/send/hold", &json!({}));
-    let held = wait_for(&studio, "held", |s| {
-        s["grbl"].as_str().is_some_and(|g| g.starts_with("Hold"))
-    });
-    assert_eq!(held["state"], "held");
-    studio.json("/api/send/resume", &json!({}));
-    wait_for(&studio, "resumed", |s| s["grbl"] == "Run");
-    studio.json("/api/send/stop", &json!({}));
-    let stopped = wait_for(&studio, "stopped", |s| s["state"] == "stopped");
-    assert_eq!(stopped["halted"], true, "{stopped}");
-    assert!(
-        stopped["message"].as_str().unwrap().contains("laser off"),
-        "{stopped}"
-    );
-    assert!(stopped["resume_at"].as_u64().is_some());
-
-    // A fast simulator runs the whole job to its end.
-    let port = studio.json(
-        "/api/sim",
-        &json!({ "machine": "generic-grbl-laser", "time_scale": 100 }),
-    )["port"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let send = json!({ "drawing": drawing, "machine": "generic-grbl-laser", "port": port, "options": { "width-mm": 60 } });
-    studio.json("/api/send", &send);
-    let done = wait_for(&studio, "done", |s| {
-        matches!(s["state"].as_str(), Some("done" | "failed" | "stopped"))
-    });
-    assert_eq!(done["state"], "done", "{done}");
-    assert_eq!(done["acked"], done["total"]);
 }
 
 #[test]

@@ -1,8 +1,11 @@
 //! The studio in a real browser: headless Chromium driven over WebDriver (chromedriver, which
-//! `.ci/run` installs from Debian). Open the page, load the horse, draw and see the path in the
-//! page's SVG, switch to the embroidery view, export a DST and read it back with pyembroidery,
-//! stream the laser job to the studio's simulator (reloading the page mid-job: the job goes on
-//! and the page shows it) and see it finish. Screenshots go to `target/studio-*.png`.
+//! `.ci/run` installs from Debian). Open the page, load the horse, draw and see its real curve
+//! (cubic Béziers) over the source image, switch to the embroidery view, export a DST and read
+//! it back with pyembroidery, confirm and stream the laser job to the studio's simulator
+//! (reloading the page mid-job: the job and the port survive, the page shows them) and see it
+//! finish; drive a `sld sim` as a control panel does (jog, overrides, frame with the laser off,
+//! stop, resume from the report's line, a new drawing streamed whole while a huge image is
+//! refused); and need the token beyond loopback. Screenshots go to `target/tmp/studio-*.png`.
 
 mod support;
 
@@ -11,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::json;
-use support::Studio;
+use support::{SimProcess, Studio, png_claiming};
 
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
 
@@ -91,13 +94,20 @@ async fn until(c: &Client, script: &str, what: &str, seconds: u64) {
                 .execute("return document.body.innerText;", vec![])
                 .await
                 .unwrap();
-            panic!("waiting for {what}: {status}");
+            panic!("waiting for {what} ({script}): {status}");
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 }
 
 async fn set(c: &Client, id: &str, value: &str) {
+    // The generator's options sit in a collapsed <details>: open it as a user would.
+    c.execute(
+        "document.querySelectorAll('details').forEach((d) => { d.open = true; });",
+        vec![],
+    )
+    .await
+    .unwrap();
     let e = c.find(Locator::Id(id)).await.unwrap();
     e.clear().await.unwrap();
     e.send_keys(value).await.unwrap();
@@ -121,6 +131,28 @@ async fn choose(c: &Client, select: &str, value: &str) {
     .unwrap();
 }
 
+/// One panel of the page, as its own picture.
+async fn panel(c: &Client, id: &str, name: &str) {
+    c.execute(
+        "document.getElementById(arguments[0]).scrollIntoView({ block: 'start' });",
+        vec![json!(id)],
+    )
+    .await
+    .unwrap();
+    let png = c
+        .find(Locator::Id(id))
+        .await
+        .unwrap()
+        .screenshot()
+        .await
+        .unwrap();
+    std::fs::write(
+        format!("{}/studio-panel-{name}.png", env!("CARGO_TARGET_TMPDIR")),
+        png,
+    )
+    .unwrap();
+}
+
 async fn screenshot(c: &Client, name: &str) {
     let png = c.screenshot().await.unwrap();
     std::fs::write(
@@ -128,6 +160,57 @@ async fn screenshot(c: &Client, name: &str) {
         png,
     )
     .unwrap();
+}
+
+async fn text(c: &Client, id: &str) -> String {
+    c.find(Locator::Id(id)).await.unwrap().text().await.unwrap()
+}
+
+async fn js(c: &Client, script: &str) -> serde_json::Value {
+    c.execute(&format!("return ({script});"), vec![])
+        .await
+        .unwrap()
+}
+
+/// Sends the job shown: Send, then Start in the confirmation; returns the confirmation's text.
+async fn send_confirmed(c: &Client, button: &str) -> String {
+    until(
+        c,
+        &format!("!document.getElementById('{button}').disabled"),
+        "the button to be enabled",
+        20,
+    )
+    .await;
+    click(c, button).await;
+    until(
+        c,
+        "document.getElementById('confirm').open",
+        "the confirmation",
+        20,
+    )
+    .await;
+    let shown = text(c, "confirm").await;
+    panel(c, "confirm", "confirm").await;
+    click(c, "confirm-start").await;
+    shown
+}
+
+/// A letter drawn in the page (30 steps).
+async fn draw_letter(c: &Client, letter: &str) {
+    let before = js(c, "document.body.dataset.drawing || ''").await;
+    c.execute("document.getElementById('image').value = '';", vec![])
+        .await
+        .unwrap();
+    set(c, "letter", letter).await;
+    set(c, "steps", "30").await;
+    click(c, "draw").await;
+    until(
+        c,
+        &format!("document.body.dataset.drawing && document.body.dataset.drawing !== {before}"),
+        "the letter's drawing",
+        60,
+    )
+    .await;
 }
 
 #[tokio::test]
@@ -143,7 +226,7 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
     )
     .await;
 
-    // Load the horse and draw.
+    // Load the horse and draw: the result is the drawing's real curve, over its image.
     let horse = std::fs::canonicalize("fixtures/horse.png").unwrap();
     c.find(Locator::Id("image"))
         .await
@@ -153,7 +236,23 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         .unwrap();
     set(&c, "steps", "60").await;
     click(&c, "draw").await;
-    until(&c, "document.body.dataset.drawing", "the drawing", 60).await;
+    // A reload during the draw comes back to it: the page follows the same job to its end.
+    until(
+        &c,
+        "document.getElementById('draw-status').textContent.startsWith('step')",
+        "the draw's first steps",
+        60,
+    )
+    .await;
+    c.refresh().await.unwrap();
+    until(
+        &c,
+        "document.body.dataset.drawing",
+        "the drawing after a reload",
+        60,
+    )
+    .await;
+    assert!(text(&c, "draw-status").await.starts_with("done"));
     let d = c
         .find(Locator::Id("curve"))
         .await
@@ -162,11 +261,36 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         .await
         .unwrap()
         .unwrap_or_default();
-    assert!(d.matches('L').count() > 300, "the path in the SVG: {d:.80}");
+    assert!(
+        d.matches('C').count() > 50,
+        "the curve as cubic Béziers: {d:.80}"
+    );
+    assert!(!d.contains('L'), "not a polyline: {d:.80}");
+    click(&c, "underlay").await;
+    until(
+        &c,
+        "document.querySelector('#underlay-g image')",
+        "the image under the drawing",
+        10,
+    )
+    .await;
     screenshot(&c, "draw").await;
+    panel(&c, "draw-panel", "draw").await;
 
     // The embroidery view, then a DST exported from the page and read back.
     choose(&c, "machine", "brother-se600").await;
+    assert_eq!(
+        js(
+            &c,
+            "document.querySelector('[data-opt=power]').closest('label').hidden"
+        )
+        .await,
+        json!(true)
+    );
+    assert_eq!(
+        js(&c, "document.getElementById('job-panel').hidden").await,
+        json!(true)
+    );
     c.find(Locator::Css("[data-opt='width-mm']"))
         .await
         .unwrap()
@@ -181,14 +305,12 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         20,
     )
     .await;
-    let status = c
-        .find(Locator::Id("view-status"))
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
-    assert!(status.contains("stitches in the"), "{status}");
+    let status = text(&c, "view-status").await;
+    assert!(
+        status.contains("stitches") && status.contains("hoop"),
+        "{status}"
+    );
+    assert!(status.contains("0:0"), "times as h:mm:ss: {status}");
     screenshot(&c, "embroidery").await;
     choose(&c, "format", "dst").await;
     click(&c, "export").await;
@@ -199,6 +321,7 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         20,
     )
     .await;
+    assert_eq!(text(&c, "last-export").await, "horse.dst");
     let bytes = c
         .execute_async(
             "const done = arguments[arguments.length - 1];
@@ -232,7 +355,8 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         .unwrap();
     assert!(stitches > 50, "pyembroidery read {stitches} stitches");
 
-    // The laser job on the studio's simulator: started, the page reloaded mid-job, finished.
+    // The laser job on the bed, with rulers; then the studio's simulator, connected, the job
+    // confirmed and streamed, the page reloaded mid-job, finished.
     choose(&c, "machine", "generic-grbl-laser").await;
     click(&c, "view").await;
     until(
@@ -242,6 +366,18 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         20,
     )
     .await;
+    assert!(
+        js(
+            &c,
+            "document.querySelectorAll('#machine-svg .ruler text').length"
+        )
+        .await
+        .as_u64()
+            > Some(6)
+    );
+    assert!(text(&c, "view-status").await.contains("on the bed"));
+    screenshot(&c, "machine").await;
+    panel(&c, "machine-panel", "machine").await;
     click(&c, "start-sim").await;
     until(
         &c,
@@ -250,7 +386,28 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         10,
     )
     .await;
-    click(&c, "send").await;
+    let port = js(&c, "document.getElementById('port').value").await;
+    click(&c, "connect").await;
+    until(
+        &c,
+        "document.body.dataset.conn === 'connected'",
+        "the connection",
+        20,
+    )
+    .await;
+    let shown = send_confirmed(&c, "send").await;
+    for part in [
+        "generic-grbl-laser",
+        "50 % (S500)",
+        "400 mm/min",
+        "estimate",
+        "from line 1",
+    ] {
+        assert!(
+            shown.contains(part),
+            "the confirmation shows {part}: {shown}"
+        );
+    }
     until(
         &c,
         "document.body.dataset.send === 'running'",
@@ -267,6 +424,15 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         10,
     )
     .await;
+    // The port survives the reload: the field and the badge name the connected one.
+    until(
+        &c,
+        "document.body.dataset.conn === 'connected'",
+        "the connection after a reload",
+        10,
+    )
+    .await;
+    assert_eq!(js(&c, "document.getElementById('port').value").await, port);
     until(
         &c,
         "document.body.dataset.send === 'done'",
@@ -274,14 +440,221 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         120,
     )
     .await;
-    let status = c
-        .find(Locator::Id("send-status"))
+    let status = text(&c, "send-status").await;
+    assert!(status.starts_with("job done"), "{status}");
+    screenshot(&c, "done").await;
+    c.close().await.unwrap();
+}
+
+#[tokio::test]
+async fn the_control_panel_drives_the_machine_and_a_resume_is_only_ever_explicit() {
+    let studio = Studio::start();
+    let sim = SimProcess::start("generic-grbl-laser", 4.0);
+    let (_driver, c) = browser().await;
+    c.goto(&format!("{}/", studio.url)).await.unwrap();
+    until(
+        &c,
+        "document.getElementById('machine').options.length > 5",
+        "the machines",
+        10,
+    )
+    .await;
+    choose(&c, "machine", "generic-grbl-laser").await;
+    set(&c, "machine-width", "30").await;
+    draw_letter(&c, "S").await;
+    set(&c, "port", &sim.port).await;
+    click(&c, "connect").await;
+    until(
+        &c,
+        "document.body.dataset.conn === 'connected'",
+        "the connection",
+        20,
+    )
+    .await;
+
+    // Jog: one click of X+ at a 10 mm step moves the controller 10 mm.
+    choose(&c, "jog-step", "10").await;
+    click(&c, "jog-xp").await;
+    sim.wait_report("the simulator at X10", |l| l.contains("at X10.000 Y0.000"));
+    until(
+        &c,
+        "document.getElementById('mx').textContent === '10.00'",
+        "the DRO at X10",
+        10,
+    )
+    .await;
+    // An override reaches the controller and comes back in its reports.
+    c.find(Locator::Css("[data-ov='feed+10']"))
         .await
         .unwrap()
-        .text()
+        .click()
         .await
         .unwrap();
-    assert!(status.starts_with("done"), "{status}");
-    screenshot(&c, "done").await;
+    until(
+        &c,
+        "document.getElementById('ov-feed').textContent === '110 %'",
+        "the feed override",
+        10,
+    )
+    .await;
+    c.find(Locator::Css("[data-ov='feed-reset']"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    until(
+        &c,
+        "document.getElementById('ov-feed').textContent === '100 %'",
+        "the feed reset",
+        10,
+    )
+    .await;
+    // The console explains an error before anything is sent.
+    set(&c, "console-input", "G4").await;
+    click(&c, "console-send").await;
+    until(
+        &c,
+        "document.getElementById('console-log').textContent.includes('error:28')",
+        "the console's refusal",
+        10,
+    )
+    .await;
+    screenshot(&c, "control").await;
+    panel(&c, "control-panel", "control").await;
+
+    // Frame: the box at laser off.
+    let before = sim.accepted().len();
+    click(&c, "frame").await;
+    until(
+        &c,
+        "document.body.dataset.sendKind === 'frame' && document.body.dataset.send === 'done'",
+        "the frame",
+        60,
+    )
+    .await;
+    let framed = sim.accepted()[before..].to_vec();
+    assert!(framed.len() >= 6, "{framed:?}");
+    assert!(
+        framed
+            .iter()
+            .all(|l| !l.contains("M3") && !l.contains("M4")),
+        "{framed:?}"
+    );
+    let all = format!("{} lines accepted", sim.accepted().len());
+    let quiet = sim.wait_report("the frame's end", |l| {
+        l.contains(&all) && l.contains("state Idle")
+    });
+    assert!(quiet.contains("(0.000 s on in all)"), "{quiet}");
+
+    // Send, Stop: the report offers the resume; Resume from line N runs from N.
+    send_confirmed(&c, "send").await;
+    until(&c, "document.body.dataset.send === 'running' && document.getElementById('send-progress').value > 30", "the job to run", 30).await;
+    click(&c, "stop").await;
+    until(
+        &c,
+        "document.body.dataset.send === 'stopped'",
+        "the stop",
+        30,
+    )
+    .await;
+    until(
+        &c,
+        "!document.getElementById('resume-box').hidden",
+        "the resume button",
+        10,
+    )
+    .await;
+    let offer = text(&c, "resume-line").await;
+    let line: usize = offer
+        .strip_prefix("Resume from line ")
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{offer}"));
+    screenshot(&c, "stopped").await;
+    panel(&c, "job-panel", "job-stopped").await;
+    let shown = send_confirmed(&c, "resume-line").await;
+    assert!(shown.contains(&format!("from line {line} of")), "{shown}");
+    until(&c, &format!("document.body.dataset.send === 'running' && document.getElementById('job-bar').textContent.includes('from line {line} of')"), "the resumed job", 30).await;
+    click(&c, "stop").await;
+    until(
+        &c,
+        "document.body.dataset.send === 'stopped'",
+        "the second stop",
+        30,
+    )
+    .await;
+
+    // The dangerous case: a new drawing after a Stop. No resume is offered or applied: Send
+    // streams every line, and the job bar says so.
+    draw_letter(&c, "L").await;
+    assert_eq!(
+        js(&c, "document.getElementById('resume-box').hidden").await,
+        json!(true)
+    );
+    let shown = send_confirmed(&c, "send").await;
+    assert!(shown.contains("from line 1"), "{shown}");
+    until(&c, "document.body.dataset.send === 'running' && document.getElementById('job-bar').textContent.includes('from line 1 of')", "the new job from line 1", 30).await;
+    // While it streams, a huge image is refused at once, the limit named; the job goes on.
+    let dir = tempfile::tempdir().unwrap();
+    let huge = dir.path().join("huge.png");
+    std::fs::write(&huge, png_claiming(20_000, 20_000)).unwrap();
+    let acked_before = js(&c, "document.getElementById('send-progress').value")
+        .await
+        .as_u64()
+        .unwrap();
+    c.find(Locator::Id("image"))
+        .await
+        .unwrap()
+        .send_keys(huge.to_str().unwrap())
+        .await
+        .unwrap();
+    click(&c, "draw").await;
+    until(
+        &c,
+        "document.getElementById('draw-status').textContent.includes('40 megapixels')",
+        "the refusal of the huge image",
+        10,
+    )
+    .await;
+    until(&c, &format!("document.getElementById('send-progress').value > {acked_before} || document.body.dataset.send === 'done'"), "the job to go on", 30).await;
+    until(
+        &c,
+        "document.body.dataset.send === 'done'",
+        "the new job to finish",
+        120,
+    )
+    .await;
+    let bar = text(&c, "job-bar").await;
+    let (acked, total) = js(&c, "[document.getElementById('send-progress').value, document.getElementById('send-progress').max]").await
+        .as_array()
+        .map(|v| (v[0].as_u64().unwrap(), v[1].as_u64().unwrap()))
+        .unwrap();
+    assert_eq!(acked, total, "every line streamed: {bar}");
+    assert!(bar.contains("from line 1 of"), "{bar}");
+    screenshot(&c, "console").await;
+    panel(&c, "console-panel", "console").await;
+    c.close().await.unwrap();
+}
+
+#[tokio::test]
+async fn beyond_loopback_the_page_needs_its_token() {
+    let studio = Studio::start_with(&["--host", "0.0.0.0"]);
+    let (_driver, c) = browser().await;
+    let (base, _) = studio.printed.split_once("?token=").unwrap();
+    c.goto(base).await.unwrap();
+    let body = js(&c, "document.body.innerText").await;
+    assert!(body.as_str().unwrap().contains("needs its token"), "{body}");
+    c.goto(&studio.printed).await.unwrap();
+    until(&c, "document.getElementById('machine') && document.getElementById('machine').options.length > 5", "the machines with the token", 10).await;
+    // The page's later requests carry the token as a cookie.
+    let status = c
+        .execute_async(
+            "const done = arguments[arguments.length - 1]; fetch('/api/machines').then((r) => done(r.status));",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(status, json!(200));
     c.close().await.unwrap();
 }

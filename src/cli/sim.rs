@@ -33,6 +33,10 @@ pub struct Args {
     /// delay-ok-at=N:SECONDS, corrupt-byte=N (N counts G-code lines, or bytes).
     #[arg(long)]
     fault: Vec<String>,
+    /// Write every G-code line the controller accepts to this file as it comes (what a
+    /// sender really sent: a frame's lines, a resumed job's first line).
+    #[arg(long)]
+    log: Option<std::path::PathBuf>,
 }
 
 /// Starts the simulator `args` describe (the studio starts its own the same way).
@@ -80,12 +84,28 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
+    let mut log = match &args.log {
+        Some(path) => Some(
+            std::fs::File::create(path)
+                .with_context(|| format!("{}: cannot create the log", path.display()))?,
+        ),
+        None => None,
+    };
+    let mut logged = 0;
     runtime.block_on(async {
         let mut reported = None;
         loop {
             tokio::select! {
                 _ = tokio::signal::ctrl_c() => break,
                 _ = tokio::time::sleep(Duration::from_millis(100)) => {}
+            }
+            if let Some(file) = log.as_mut() {
+                let fresh: Vec<String> = sim.device().record.accepted[logged..].to_vec();
+                logged += fresh.len();
+                for l in fresh {
+                    writeln!(file, "{l}")?;
+                }
+                file.flush()?;
             }
             let line = {
                 let d = sim.device();
@@ -96,7 +116,8 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
                 let [x, y, _] = d.position();
                 format!(
                     "sim: quiet: {} lines accepted, {} blocks run, {} bytes lost, {} errors, \
-                     alarms {:?}, {} resets, state {:?}, laser {}, at X{x:.3} Y{y:.3}",
+                     alarms {:?}, {} resets, state {:?}, laser {} ({:.3} s on in all), at \
+                     X{x:.3} Y{y:.3}",
                     r.accepted.len(),
                     r.blocks_done,
                     r.overflow_bytes,
@@ -105,6 +126,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
                     r.resets,
                     d.state(),
                     if d.laser_on() { "ON" } else { "off" },
+                    r.laser_on_seconds,
                 )
             };
             if reported.as_ref() != Some(&line) {

@@ -15,7 +15,7 @@ use sld::drawing::Drawing;
 use sld::grbl::job::Job;
 use sld::grbl::link::Link;
 use sld::grbl::stream::{
-    Driver, Event, Machine, OnError, Progress, Protocol, StreamOptions, Summary,
+    Driver, Event, JobPlan, Machine, OnError, Progress, Protocol, StreamOptions, Summary,
 };
 use sld::machine::{GrblSettings, Kind, Profile};
 use tokio_serial::SerialPortBuilderExt;
@@ -177,7 +177,7 @@ fn stream(
             }
             show(&bar, e);
         };
-        let result = prepared.run(cancel, None, &mut events).await;
+        let result = prepared.run(cancel, &mut events).await;
         bar.finish_and_clear();
         let (summary, machine) = result?;
         if !summary.errors.is_empty() {
@@ -209,7 +209,7 @@ pub struct Prepared {
     options: StreamOptions,
     port: String,
     baud: u32,
-    from_line: Option<usize>,
+    plan: JobPlan,
 }
 
 /// Everything GRBL would refuse is refused here, before the port is touched.
@@ -231,58 +231,34 @@ pub fn prepare(
         settings,
         options,
         port,
-        from_line: args.from_line,
+        plan: JobPlan {
+            from_line: args.from_line,
+            bed: profile.bed,
+        },
     })
 }
 
 impl Prepared {
-    pub fn lines(&self) -> usize {
-        self.job.lines.len()
-    }
-
-    /// Opens the port, finds and checks the controller, and streams the job (from
-    /// `--from-line` when given). `cancel` stops it by the stop procedure; `pause`, when given,
-    /// holds and resumes it.
+    /// Opens the port, finds and checks the controller (its work offset must keep the job on
+    /// the bed), and streams the job (from `--from-line` when given). `cancel` stops it by
+    /// the stop procedure.
     pub async fn run(
         self,
         cancel: Arc<AtomicBool>,
-        pause: Option<Arc<AtomicBool>>,
         events: &mut dyn FnMut(Event),
     ) -> anyhow::Result<(Summary, Machine)> {
-        let Prepared {
-            mut job,
-            settings,
-            options,
-            port,
-            baud,
-            from_line,
-        } = self;
-        let serial = tokio_serial::new(&port, baud)
+        let serial = tokio_serial::new(&self.port, self.baud)
             .timeout(Duration::from_millis(100))
             .open_native_async()
-            .with_context(|| format!("{port}: cannot open the serial port"))?;
-        let mut link = Link::new(serial, options.timeout);
-        let mut driver = Driver::new(&mut link, options.clone(), cancel);
-        if let Some(pause) = pause {
-            driver = driver.with_pause(pause);
-        }
-        let machine = driver.connect(&settings, job.uses_laser, events).await?;
-        // The machine's own settings time the job.
-        if let Some(from) = from_line {
-            let index = job
-                .lines
-                .iter()
-                .position(|l| l.source >= from)
-                .with_context(|| format!("--from-line {from}: the job has no such line"))?;
-            job = job.resume_from(index, &machine.settings);
-        } else {
-            job.retime(&machine.settings);
-        }
-        if options.check_first {
-            events(Event::Notice("check mode ($C)".into()));
-            driver.check(&job).await?;
-        }
-        let summary = driver.run(&job, events).await?;
+            .with_context(|| format!("{}: cannot open the serial port", self.port))?;
+        let mut link = Link::new(serial, self.options.timeout);
+        let mut driver = Driver::new(&mut link, self.options.clone(), cancel);
+        let machine = driver
+            .connect(&self.settings, self.job.uses_laser, events)
+            .await?;
+        let summary = driver
+            .stream_job(self.job, &self.plan, &machine, events)
+            .await?;
         Ok((summary, machine))
     }
 }

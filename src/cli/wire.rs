@@ -49,6 +49,18 @@ pub fn plan(
     Ok((plan, settings))
 }
 
+/// The G-code of `drawing` for a GRBL-driven bender (`sld export --format wire-gcode`).
+pub fn gcode(
+    drawing: &Drawing,
+    profile: &Profile,
+    laser: &LaserArgs,
+    args: &WireArgs,
+) -> anyhow::Result<String> {
+    let (plan, settings) = plan(drawing, profile, laser, args)?;
+    let feed = settings.feed_speed_mm_s * 60.0;
+    wire::to_gcode(&plan, &settings, feed).map_err(|e| anyhow::anyhow!("{}: {e}", profile.name))
+}
+
 /// Reports crossings on stderr: a planar wire cannot pass through itself.
 pub fn report(plan: &BendPlan, output: &Path) {
     eprintln!(

@@ -96,14 +96,33 @@ fn m_group(m: u16) -> Option<u8> {
     })
 }
 
+/// A box: its lowest and highest corners, mm.
+pub type Extent = ([f64; 3], [f64; 3]);
+
+/// Widens the box `b` to take in `p`.
+fn widen(b: &mut Option<Extent>, p: [f64; 3]) {
+    let (lo, hi) = b.get_or_insert((p, p));
+    for i in 0..3 {
+        lo[i] = lo[i].min(p[i]);
+        hi[i] = hi[i].max(p[i]);
+    }
+}
+
 /// The largest line number GRBL takes.
 const MAX_LINE_NUMBER: f64 = 9_999_999.0;
 
 /// GRBL's parser state that matters for motion.
 #[derive(Debug, Clone)]
 pub struct MachineState {
-    /// Position in mm (work coordinates; offsets are not modelled).
+    /// Position in mm, work coordinates (machine coordinates less [`Self::work_offset`]).
     pub position: [f64; 3],
+    /// The work coordinate systems G54–G59, machine mm (kept in EEPROM by GRBL: a reset keeps
+    /// them, see [`Self::after_reset`]).
+    pub systems: [[f64; 3]; 6],
+    /// The active one (0 = G54).
+    pub system: usize,
+    /// The G92 offset, mm (cleared by a reset).
+    pub g92: [f64; 3],
     motion: Motion,
     inches: bool,
     relative: bool,
@@ -118,13 +137,20 @@ pub struct MachineState {
     plane: Plane,
     /// `$12` arc tolerance, mm.
     arc_tolerance: f64,
-    pub bounds: Option<([f64; 3], [f64; 3])>,
+    /// Every point a move went through, machine coordinates (offsets as this state began with
+    /// them plus what the blocks set).
+    pub bounds: Option<Extent>,
+    /// The same for the moves with the laser on: what the job marks (its size, its frame).
+    pub cut_bounds: Option<Extent>,
 }
 
 impl MachineState {
     pub fn new(arc_tolerance: f64) -> Self {
         MachineState {
             position: [0.0; 3],
+            systems: [[0.0; 3]; 6],
+            system: 0,
+            g92: [0.0; 3],
             motion: Motion::Rapid,
             inches: false,
             relative: false,
@@ -136,11 +162,123 @@ impl MachineState {
             plane: Plane::Xy,
             arc_tolerance,
             bounds: None,
+            cut_bounds: None,
         }
     }
 
     pub fn laser_on(&self) -> bool {
         self.spindle != Spindle::Off && self.power > 0.0
+    }
+
+    /// What a soft reset leaves (GRBL's `gc_init`): the modal state at its defaults, the
+    /// stored coordinate systems kept, G54 active, the G92 offset gone, at `machine` (the
+    /// head's machine position).
+    pub fn after_reset(&self, machine: [f64; 3]) -> MachineState {
+        let mut fresh = MachineState::new(self.arc_tolerance);
+        fresh.systems = self.systems;
+        fresh.place_at(machine);
+        fresh
+    }
+
+    /// Takes the head's machine position as it is (GRBL's `gc_sync_position`, after motion was
+    /// flushed or the machine homed).
+    pub fn place_at(&mut self, machine: [f64; 3]) {
+        let o = self.work_offset();
+        self.position = [0, 1, 2].map(|i| machine[i] - o[i]);
+    }
+
+    /// Takes the modes a `$G` report lists (`G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0`): plane,
+    /// units, distance and feed modes and the coordinate system; motion, spindle and the
+    /// rest are left as they are (a console line names its own).
+    pub fn set_modes(&mut self, words: &str) {
+        let kept: Vec<&str> = words
+            .split_whitespace()
+            .filter(|w| {
+                matches!(
+                    *w,
+                    "G17" | "G18" | "G19" | "G20" | "G21" | "G90" | "G91" | "G93" | "G94"
+                ) || (w.len() == 3 && w.starts_with("G5"))
+            })
+            .collect();
+        if let Ok(super::parse::Line::Block(b)) = super::parse::parse_line(&kept.join(" ")) {
+            let _ = self.apply(&b, &mut Vec::new());
+        }
+    }
+
+    /// Applies `b` and answers where its moves reach (machine coordinates), `None` when it
+    /// moves nothing: the console's check before a line goes out.
+    pub fn apply_probe(&mut self, b: &Block) -> Result<Option<Extent>, LineError> {
+        self.bounds = None;
+        self.apply(b, &mut Vec::new())?;
+        Ok(self.bounds)
+    }
+
+    /// G20 in force.
+    pub fn inches(&self) -> bool {
+        self.inches
+    }
+
+    /// G91 in force.
+    pub fn relative(&self) -> bool {
+        self.relative
+    }
+
+    /// The work coordinate offset in force (`WCO:` in a status report): the active system plus
+    /// G92.
+    pub fn work_offset(&self) -> [f64; 3] {
+        [0, 1, 2].map(|i| self.systems[self.system][i] + self.g92[i])
+    }
+
+    /// The head's machine position.
+    pub fn machine_position(&self) -> [f64; 3] {
+        let o = self.work_offset();
+        [0, 1, 2].map(|i| self.position[i] + o[i])
+    }
+
+    /// `$G`'s coordinate system word (G54 … G59).
+    pub fn system_name(&self) -> String {
+        format!("G{}", 54 + self.system)
+    }
+
+    /// Moves the work frame to `offset` (a new system or G92) without moving the head.
+    fn reframe(&mut self, change: impl FnOnce(&mut Self)) {
+        let machine = self.machine_position();
+        change(self);
+        let o = self.work_offset();
+        self.position = [0, 1, 2].map(|i| machine[i] - o[i]);
+    }
+
+    /// G10 L2 / L20 and G92: offsets from the block's axis words (in mm, `unit` applied).
+    fn set_offsets(&mut self, b: &Block, unit: f64) {
+        let words = [b'X', b'Y', b'Z'].map(|l| b.get(l).map(|v| v * unit));
+        let machine = self.machine_position();
+        if b.g.contains(100) {
+            let l = b.get(b'L').unwrap_or(2.0);
+            // `check` let only P0 (the active system) to P6 through.
+            let p = b.get(b'P').unwrap_or(0.0) as usize;
+            let index = if p == 0 { self.system } else { p - 1 };
+            self.reframe(|s| {
+                for (i, w) in words.iter().enumerate() {
+                    if let Some(v) = w {
+                        s.systems[index][i] = if l == 20.0 {
+                            machine[i] - s.g92[i] - v
+                        } else {
+                            *v
+                        };
+                    }
+                }
+            });
+        } else if b.g.contains(920) {
+            self.reframe(|s| {
+                for (i, w) in words.iter().enumerate() {
+                    if let Some(v) = w {
+                        s.g92[i] = machine[i] - s.systems[s.system][i] - v;
+                    }
+                }
+            });
+        } else if b.g.contains(921) {
+            self.reframe(|s| s.g92 = [0.0; 3]);
+        }
     }
 
     /// G-code that brings a freshly reset controller into this state, moving there with the
@@ -418,8 +556,12 @@ impl MachineState {
                 170 => self.plane = Plane::Xy,
                 180 => self.plane = Plane::Zx,
                 190 => self.plane = Plane::Yz,
-                // Everything else `check` let through (planes, units, offsets, path control,
-                // coordinate systems, homing) does not change the timing here.
+                540..=590 if g % 10 == 0 => {
+                    let system = usize::from((g - 540) / 10);
+                    self.reframe(|s| s.system = system);
+                }
+                // Everything else `check` let through (units, path control, homing) does not
+                // change the timing here; offsets come below, once F and S are read.
                 _ => {}
             }
         }
@@ -462,14 +604,24 @@ impl MachineState {
             out.push(Action::Sync { dwell_seconds: 0.0 });
         }
         let non_modal_move = b.g.contains(280) || b.g.contains(300);
-        if b.has_axis() && !b.g.contains(100) && !b.g.contains(920) {
+        // G28/G30 end at the stored home, taken as the machine origin.
+        let home = self.work_offset().map(|o| -o);
+        let sets_offsets = b.g.contains(100) || b.g.contains(920) || b.g.contains(921);
+        if sets_offsets {
+            self.set_offsets(b, unit);
+        } else if b.has_axis() {
+            let machine_frame = b.g.contains(530);
+            let offset = self.work_offset();
             let mut target = self.position;
             for (i, letter) in [b'X', b'Y', b'Z'].into_iter().enumerate() {
                 if let Some(v) = b.get(letter) {
                     // GRBL keeps coordinates in single precision: the word as a float, scaled
                     // to mm, added to the float position in G91.
                     let v = single(single(v) * unit);
-                    target[i] = if self.relative {
+                    target[i] = if machine_frame {
+                        // G53: machine coordinates, whatever the distance mode.
+                        single(v - offset[i])
+                    } else if self.relative {
                         single(self.position[i] + v)
                     } else {
                         v
@@ -477,14 +629,13 @@ impl MachineState {
                 }
             }
             if non_modal_move {
-                // G28/G30 go through the given point to the stored home (taken as the origin).
                 self.straight(target, None, out);
-                self.straight([0.0; 3], None, out);
+                self.straight(home, None, out);
             } else {
                 self.motion_to(b, target, unit, out)?;
             }
         } else if non_modal_move {
-            self.straight([0.0; 3], None, out);
+            self.straight(home, None, out);
         }
         if end {
             out.push(Action::Sync { dwell_seconds: 0.0 });
@@ -540,23 +691,23 @@ impl MachineState {
             target[1] - self.position[1],
             target[2] - self.position[2],
         ];
+        let laser_on = feed.is_some() && self.laser_on();
+        let o = self.work_offset();
+        let machine = |p: [f64; 3]| [0, 1, 2].map(|i| p[i] + o[i]);
+        // The planner works in machine coordinates, as GRBL's does.
         out.push(Action::Move(super::planner::Move {
-            target,
+            target: machine(target),
             delta,
             feed,
-            laser_on: feed.is_some() && self.laser_on(),
+            laser_on,
         }));
-        self.include(self.position);
-        self.include(target);
-        self.position = target;
-    }
-
-    fn include(&mut self, p: [f64; 3]) {
-        let (lo, hi) = self.bounds.get_or_insert((p, p));
-        for i in 0..3 {
-            lo[i] = lo[i].min(p[i]);
-            hi[i] = hi[i].max(p[i]);
+        for p in [machine(self.position), machine(target)] {
+            widen(&mut self.bounds, p);
+            if laser_on {
+                widen(&mut self.cut_bounds, p);
+            }
         }
+        self.position = target;
     }
 
     /// The centre offset of an R-form arc (GRBL's formula; negative R takes the long way).
@@ -647,5 +798,78 @@ impl MachineState {
         }
         self.straight(target, Some(feed_total), out);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gcode::parse::{Line, parse_line};
+
+    fn run(state: &mut MachineState, line: &str) -> Vec<Action> {
+        let Ok(Line::Block(b)) = parse_line(line) else {
+            panic!("{line}: not a block");
+        };
+        let mut out = Vec::new();
+        state.apply(&b, &mut out).unwrap();
+        out
+    }
+
+    fn target(actions: &[Action]) -> [f64; 3] {
+        match actions.last() {
+            Some(Action::Move(m)) => m.target,
+            other => panic!("no move: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn work_offsets_follow_g10_g92_and_the_coordinate_systems() {
+        let mut s = MachineState::new(0.002);
+        run(&mut s, "G0 X20 Y10");
+        // The head's place becomes the origin of G54: moves land offset by it.
+        run(&mut s, "G10 L20 P1 X0 Y0");
+        assert_eq!(s.work_offset(), [20.0, 10.0, 0.0]);
+        assert_eq!(s.position, [0.0, 0.0, 0.0]);
+        assert_eq!(target(&run(&mut s, "G0 X5 Y5")), [25.0, 15.0, 0.0]);
+        // G92 shifts again; G92.1 takes it back.
+        run(&mut s, "G92 X0");
+        assert_eq!(s.work_offset(), [25.0, 10.0, 0.0]);
+        run(&mut s, "G92.1");
+        assert_eq!(s.work_offset(), [20.0, 10.0, 0.0]);
+        // G55 has its own (zero) offset: the same head is at work X25 there.
+        run(&mut s, "G55");
+        assert_eq!(s.position, [25.0, 15.0, 0.0]);
+        run(&mut s, "G10 L2 P2 X7");
+        assert_eq!(s.systems[1], [7.0, 0.0, 0.0]);
+        assert_eq!(s.position, [18.0, 15.0, 0.0]);
+        // G53 is in machine coordinates whatever the frame and mode.
+        run(&mut s, "G91");
+        assert_eq!(target(&run(&mut s, "G53 G0 X1 Y2")), [1.0, 2.0, 0.0]);
+        // The bounds are machine coordinates; a reset keeps G54–G59 and drops G92.
+        let (lo, hi) = s.bounds.unwrap();
+        assert_eq!((lo[0], hi[0]), (0.0, 25.0));
+        run(&mut s, "G92 X3");
+        let fresh = s.after_reset([1.0, 2.0, 0.0]);
+        assert_eq!(fresh.systems, s.systems);
+        assert_eq!(fresh.g92, [0.0; 3]);
+        assert_eq!(fresh.system, 0);
+        assert_eq!(fresh.position, [-19.0, -8.0, 0.0]);
+    }
+
+    #[test]
+    fn a_probe_reports_where_one_line_goes_in_the_modes_grbl_reported() {
+        let mut s = MachineState::new(0.002);
+        s.set_modes("G0 G54 G17 G20 G91 G94 M5 M9 T0 F0 S0");
+        assert!(s.inches() && s.relative());
+        s.place_at([10.0, 10.0, 0.0]);
+        let Ok(Line::Block(b)) = parse_line("G1 X1 F10") else {
+            panic!()
+        };
+        let (_, hi) = s.apply_probe(&b).unwrap().unwrap();
+        assert!((hi[0] - 35.4).abs() < 1e-4, "{hi:?}");
+        let Ok(Line::Block(none)) = parse_line("M5") else {
+            panic!()
+        };
+        assert_eq!(s.apply_probe(&none).unwrap(), None);
     }
 }

@@ -78,7 +78,7 @@ fn unit_vector(v: &mut [f32; 3]) -> f32 {
 /// A straight move handed to the planner.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Move {
-    /// Where the move ends, mm.
+    /// Where the move ends, machine mm.
     pub target: [f64; 3],
     /// Displacement from the previous target, mm.
     pub delta: [f64; 3],

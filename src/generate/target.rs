@@ -63,6 +63,28 @@ pub struct Target {
     pub any_edge_distance: Field,
 }
 
+/// The largest image sld draws from, pixels: 40 megapixels (a 16-bit RGBA image of that size
+/// decodes into 320 MB, well inside [`DECODE_ALLOC_LIMIT`]). Checked from the file's header,
+/// before anything is decoded: a small file can claim a huge image.
+pub const MAX_IMAGE_PIXELS: u64 = 40_000_000;
+
+/// The most memory the decoder may take for one image.
+const DECODE_ALLOC_LIMIT: u64 = 1 << 30;
+
+/// Refuses an image over [`MAX_IMAGE_PIXELS`], naming its size and the limit.
+pub fn check_image_size(width: u32, height: u32) -> Result<(), String> {
+    let pixels = u64::from(width) * u64::from(height);
+    if pixels > MAX_IMAGE_PIXELS {
+        return Err(format!(
+            "the image is {width} × {height} pixels ({:.0} megapixels); sld takes images of \
+             up to {} megapixels: scale it down first",
+            pixels as f64 / 1e6,
+            MAX_IMAGE_PIXELS / 1_000_000
+        ));
+    }
+    Ok(())
+}
+
 impl Target {
     /// Decodes an image file and builds its target, the subject found as `choice` asks.
     pub fn from_file(path: &Path, choice: &SubjectChoice) -> Result<Self, TargetError> {
@@ -70,12 +92,22 @@ impl Target {
             path: path.to_path_buf(),
             message,
         };
-        let image = image::ImageReader::open(path)
+        use image::ImageDecoder as _;
+        let mut decoder = image::ImageReader::open(path)
             .map_err(|e| decode(e.to_string()))?
             .with_guessed_format()
             .map_err(|e| decode(e.to_string()))?
-            .decode()
+            .into_decoder()
             .map_err(|e| decode(e.to_string()))?;
+        let (w, h) = decoder.dimensions();
+        check_image_size(w, h).map_err(decode)?;
+        let mut limits = image::Limits::default();
+        limits.max_alloc = Some(DECODE_ALLOC_LIMIT);
+        decoder
+            .set_limits(limits)
+            .map_err(|e| decode(e.to_string()))?;
+        let image =
+            image::DynamicImage::from_decoder(decoder).map_err(|e| decode(e.to_string()))?;
         Self::from_image(&image.to_rgba8(), path, choice)
     }
 

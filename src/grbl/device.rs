@@ -94,6 +94,8 @@ pub enum DeviceState {
     Hold(u8),
     Alarm,
     Check,
+    /// Running a `$J=` jog.
+    Jog,
 }
 
 impl DeviceState {
@@ -104,6 +106,7 @@ impl DeviceState {
             DeviceState::Hold(n) => format!("Hold:{n}"),
             DeviceState::Alarm => "Alarm".into(),
             DeviceState::Check => "Check".into(),
+            DeviceState::Jog => "Jog".into(),
         }
     }
 }
@@ -200,6 +203,10 @@ pub struct Device {
     planned: [f64; 3],
     /// Feed, rapid and spindle overrides, percent.
     overrides: [u32; 3],
+    /// A jog cancel (0x85) is decelerating; the planner is flushed when it ends.
+    jog_cancelling: bool,
+    /// The next status report carries `WCO:` and `Ov:` (they changed since the last one).
+    report_offsets: bool,
     status_requested: bool,
     reset_requested: bool,
     link_down: bool,
@@ -232,6 +239,8 @@ impl Device {
             position: [0.0; 3],
             planned: [0.0; 3],
             overrides: [100; 3],
+            jog_cancelling: false,
+            report_offsets: false,
             status_requested: false,
             reset_requested: false,
             link_down: false,
@@ -274,7 +283,7 @@ impl Device {
         for (i, steps) in g.steps_per_mm.to_array().into_iter().enumerate() {
             set(100 + i as u32, steps);
         }
-        if config.locked {
+        if config.locked || g.homing {
             set(22, 1.0);
         }
         if let Some([w, h]) = config.travel {
@@ -335,9 +344,17 @@ impl Device {
         self.link_down
     }
 
-    /// Whether the axes are moving (a hold still decelerating counts).
+    /// Whether the axes are moving (a hold still decelerating counts, and a jog).
     pub fn moving(&self) -> bool {
-        matches!(self.state, DeviceState::Run | DeviceState::Hold(1))
+        matches!(
+            self.state,
+            DeviceState::Run | DeviceState::Hold(1) | DeviceState::Jog
+        )
+    }
+
+    /// The work coordinate offset in force (G54–G59 plus G92), mm.
+    pub fn work_offset(&self) -> [f64; 3] {
+        self.parser.work_offset()
     }
 
     /// Whether the laser fires now: in laser mode only during a feed move that is running; with
@@ -366,6 +383,8 @@ impl Device {
         }
         match byte {
             b'?' => self.status_requested = true,
+            // A feed hold during a jog cancels the jog, as GRBL does.
+            b'!' | 0x85 if self.state == DeviceState::Jog => self.cancel_jog(),
             b'!' => {
                 if self.state == DeviceState::Run {
                     let speed = self.motion.speed();
@@ -380,20 +399,12 @@ impl Device {
                 }
             }
             0x18 => self.reset_requested = true,
-            0x90 => self.overrides[0] = 100,
-            0x91 => self.overrides[0] = (self.overrides[0] + 10).min(200),
-            0x92 => self.overrides[0] = self.overrides[0].saturating_sub(10).max(10),
-            0x93 => self.overrides[0] = (self.overrides[0] + 1).min(200),
-            0x94 => self.overrides[0] = self.overrides[0].saturating_sub(1).max(10),
-            0x95 => self.overrides[1] = 100,
-            0x96 => self.overrides[1] = 50,
-            0x97 => self.overrides[1] = 25,
-            0x99 => self.overrides[2] = 100,
-            0x9A => self.overrides[2] = (self.overrides[2] + 10).min(200),
-            0x9B => self.overrides[2] = self.overrides[2].saturating_sub(10).max(10),
-            0x9C => self.overrides[2] = (self.overrides[2] + 1).min(200),
-            0x9D => self.overrides[2] = self.overrides[2].saturating_sub(1).max(10),
-            // Safety door, jog cancel, spindle stop and coolant toggles: accepted, not modelled.
+            0x90..=0x9D => {
+                self.report_offsets = true;
+                self.set_override(byte);
+            }
+            // Safety door, jog cancel when not jogging, spindle stop and coolant toggles:
+            // accepted, not modelled.
             0x84 | 0x85 | 0x9E | 0xA0 | 0xA1 => {}
             _ => {
                 self.bytes_received += 1;
@@ -408,6 +419,41 @@ impl Device {
                     self.record.overflow_bytes += 1;
                 }
             }
+        }
+    }
+
+    /// Feed (0x90–0x94), rapid (0x95–0x97) and spindle (0x99–0x9D) overrides, within GRBL's
+    /// 10–200 %.
+    fn set_override(&mut self, byte: u8) {
+        let (slot, change): (usize, i32) = match byte {
+            0x90 => (0, 0),
+            0x91 => (0, 10),
+            0x92 => (0, -10),
+            0x93 => (0, 1),
+            0x94 => (0, -1),
+            0x95 => return self.overrides[1] = 100,
+            0x96 => return self.overrides[1] = 50,
+            0x97 => return self.overrides[1] = 25,
+            0x99 => (2, 0),
+            0x9A => (2, 10),
+            0x9B => (2, -10),
+            0x9C => (2, 1),
+            0x9D => (2, -1),
+            _ => return,
+        };
+        self.overrides[slot] = if change == 0 {
+            100
+        } else {
+            (self.overrides[slot] as i32 + change).clamp(10, 200) as u32
+        };
+    }
+
+    /// 0x85 (or a feed hold) while jogging: decelerate, then drop the rest of the jog.
+    fn cancel_jog(&mut self) {
+        if !self.jog_cancelling {
+            let accel = self.config.settings.acceleration_mm_s2.x.max(1e-3);
+            self.decel_left = self.motion.speed() / accel;
+            self.jog_cancelling = true;
         }
     }
 
@@ -436,7 +482,10 @@ impl Device {
             }
         }
         // GRBL starts the cycle once the serial buffer is drained or the planner is full.
-        if matches!(self.state, DeviceState::Idle | DeviceState::Run) {
+        if matches!(
+            self.state,
+            DeviceState::Idle | DeviceState::Run | DeviceState::Jog
+        ) {
             self.motion.start_cycle();
         }
     }
@@ -452,6 +501,15 @@ impl Device {
                 return;
             }
             DeviceState::Hold(_) | DeviceState::Alarm => return,
+            DeviceState::Jog if self.jog_cancelling => {
+                self.decel_left -= t;
+                if self.decel_left <= 0.0 {
+                    self.jog_cancelling = false;
+                    self.flush_motion();
+                    self.state = DeviceState::Idle;
+                }
+                return;
+            }
             _ => {}
         }
         if self.dwell_left > 0.0 {
@@ -490,7 +548,7 @@ impl Device {
         }
         if !self.motion.is_running()
             && self.motion.next_event().is_none()
-            && self.state == DeviceState::Run
+            && matches!(self.state, DeviceState::Run | DeviceState::Jog)
         {
             self.state = DeviceState::Idle;
         }
@@ -576,6 +634,8 @@ impl Device {
         self.say(&format!("ALARM:{code}"));
         self.record.alarms.push(code);
         self.flush_motion();
+        // GRBL resets itself into the alarm state (`mc_reset`): the parser starts afresh.
+        self.parser = self.parser.after_reset(self.position);
         self.state = DeviceState::Alarm;
         self.say(&format!("[MSG:{message}]"));
     }
@@ -585,8 +645,7 @@ impl Device {
         self.pending.clear();
         self.reply = None;
         self.dwell_left = 0.0;
-        self.parser = MachineState::new(self.setting(12));
-        self.parser.position = self.position;
+        self.parser.place_at(self.position);
         self.planned = self.position;
     }
 
@@ -598,9 +657,11 @@ impl Device {
             self.record.alarms.push(3);
         }
         self.flush_motion();
+        self.parser = self.parser.after_reset(self.position);
         self.rx.clear();
         self.line.clear();
         self.overrides = [100; 3];
+        self.jog_cancelling = false;
         self.record.resets += 1;
         self.say(&format!("\r\n{BANNER}"));
         if locked {
@@ -632,7 +693,14 @@ impl Device {
             feed,
             power
         );
-        if self.record.reports % 10 == 1 {
+        if self.record.reports % 10 == 1 || std::mem::take(&mut self.report_offsets) {
+            let [ox, oy, oz] = self.parser.work_offset();
+            s.push_str(&format!(
+                "|WCO:{},{},{}",
+                coordinate(ox),
+                coordinate(oy),
+                coordinate(oz)
+            ));
             let [f, r, sp] = self.overrides;
             s.push_str(&format!("|Ov:{f},{r},{sp}"));
         }
@@ -690,7 +758,7 @@ impl Device {
         } else {
             Reply::Ok
         };
-        if self.state == DeviceState::Alarm {
+        if matches!(self.state, DeviceState::Alarm | DeviceState::Jog) {
             return self.error(9);
         }
         let block = match parsed {
@@ -703,6 +771,9 @@ impl Device {
         let mut parser = self.parser.clone();
         if let Err(e) = parser.apply(&block, &mut actions) {
             return self.error(e.code);
+        }
+        if parser.work_offset() != self.parser.work_offset() {
+            self.report_offsets = true;
         }
         self.parser = parser;
         self.record.accepted.push(text.trim().to_string());
@@ -741,10 +812,19 @@ impl Device {
                 if self.setting(22) == 0.0 {
                     return self.error(5);
                 }
+                if !idle {
+                    return self.error(8);
+                }
                 self.position = [0.0; 3];
-                self.parser.position = self.position;
+                self.motion = self.fresh_motion();
+                self.parser = self.parser.after_reset(self.position);
                 self.planned = self.position;
                 self.state = DeviceState::Idle;
+            }
+            jog if jog.len() > 2 && jog[..2].eq_ignore_ascii_case("J=") => {
+                if let Err(code) = self.jog(&jog[2..]) {
+                    return self.error(code);
+                }
             }
             "C" | "c" => {
                 if self.state == DeviceState::Check {
@@ -771,17 +851,22 @@ impl Device {
                     crate::gcode::interpret::Spindle::CounterClockwise => "M4",
                 };
                 let s = format!(
-                    "[GC:G0 G54 G17 G21 G90 G94 {m} M9 T0 F0 S{}]",
+                    "[GC:G0 {} G17 G21 G90 G94 {m} M9 T0 F0 S{}]",
+                    self.parser.system_name(),
                     fixed3(self.parser.power)
                 );
                 self.say(&s);
             }
             "#" => {
-                for wcs in [
-                    "G54", "G55", "G56", "G57", "G58", "G59", "G28", "G30", "G92",
-                ] {
-                    self.say(&format!("[{wcs}:0.000,0.000,0.000]"));
+                let triple = |v: [f64; 3]| v.map(coordinate).join(",");
+                let systems = self.parser.systems;
+                for (i, offset) in systems.iter().enumerate() {
+                    self.say(&format!("[G{}:{}]", 54 + i, triple(*offset)));
                 }
+                self.say(&format!("[G28:{}]", triple([0.0; 3])));
+                self.say(&format!("[G30:{}]", triple([0.0; 3])));
+                let g92 = self.parser.g92;
+                self.say(&format!("[G92:{}]", triple(g92)));
                 self.say("[TLO:0.000]");
                 self.say("[PRB:0.000,0.000,0.000:0]");
             }
@@ -813,6 +898,72 @@ impl Device {
         self.say("ok");
     }
 
+    /// `$J=…`: a jog as GRBL's `gc_execute_line` takes it (only G20/G21, G90/G91 and G53
+    /// beside the axis words and a required F; the parser's modes are not changed), checked
+    /// against the soft limits (error:15, no alarm), run in the `Jog` state. Only from Idle or
+    /// another jog (error:8).
+    fn jog(&mut self, text: &str) -> Result<(), u8> {
+        if !matches!(self.state, DeviceState::Idle | DeviceState::Jog) {
+            return Err(8);
+        }
+        let block = match parse_line(text) {
+            Ok(Line::Block(b)) => b,
+            Ok(_) => return Err(16),
+            Err(e) => return Err(e.code),
+        };
+        let allowed_g = |g: u16| matches!(g, 200 | 210 | 900 | 910 | 530);
+        let allowed_word = |l: u8| matches!(l, b'X' | b'Y' | b'Z' | b'F');
+        if !block.m.is_empty()
+            || !block.g.iter().all(allowed_g)
+            || !crate::gcode::parse::WORDS
+                .iter()
+                .all(|&l| block.get(l).is_none() || allowed_word(l))
+        {
+            return Err(16);
+        }
+        let feed = block.get(b'F').ok_or(22u8)?;
+        let unit = if block.g.contains(200) || (self.parser.inches() && !block.g.contains(210)) {
+            25.4
+        } else {
+            1.0
+        };
+        let relative = block.g.contains(910) || (self.parser.relative() && !block.g.contains(900));
+        let offset = self.parser.work_offset();
+        let start = self.parser.machine_position();
+        let mut target = start;
+        for (i, letter) in [b'X', b'Y', b'Z'].into_iter().enumerate() {
+            if let Some(v) = block.get(letter) {
+                target[i] = if block.g.contains(530) {
+                    v * unit
+                } else if relative {
+                    start[i] + v * unit
+                } else {
+                    v * unit + offset[i]
+                };
+            }
+        }
+        if let Some([w, h]) = self.config.travel {
+            let inside = |v: f64, max: f64| (-1e-6..=max + 1e-6).contains(&v);
+            if !inside(target[0], w) || !inside(target[1], h) {
+                return Err(15);
+            }
+        }
+        let delta = [0, 1, 2].map(|i| target[i] - self.planned[i]);
+        let m = Move {
+            target,
+            delta,
+            feed: Some(feed * unit / 60.0),
+            laser_on: false,
+        };
+        self.parser.position = [0, 1, 2].map(|i| target[i] - offset[i]);
+        if !m.is_empty_in(self.motion.limits()) {
+            self.planned = target;
+            self.motion.push(&m, 0);
+            self.state = DeviceState::Jog;
+        }
+        Ok(())
+    }
+
     fn is_motionless(&self) -> bool {
         self.motion.is_idle() && self.pending.is_empty()
     }
@@ -822,6 +973,11 @@ impl Device {
         let g = self.grbl_settings();
         Motion::new(Limits::from_grbl(&g), g.stepper_idle_lock_ms).at(self.position)
     }
+}
+
+/// A coordinate as GRBL prints it: three decimals, no `-0.000`.
+fn coordinate(v: f64) -> String {
+    format!("{:.3}", v + 0.0)
 }
 
 /// Integer settings print without decimals, as GRBL does.
@@ -919,6 +1075,74 @@ mod tests {
             "{}",
             d.record.laser_on_seconds
         );
+    }
+
+    /// Runs the device until it is idle (at most `seconds`).
+    fn run_for(d: &mut Device, seconds: f64) {
+        for _ in 0..(seconds * 100.0) as usize {
+            d.step(0.01);
+        }
+        d.take_output();
+    }
+
+    #[test]
+    fn jogs_run_in_their_own_state_refuse_what_grbl_refuses_and_cancel_short() {
+        let mut d = device();
+        assert_eq!(send(&mut d, "$J=G91 X10 F600\n"), "ok\r\n");
+        d.step(0.05);
+        assert_eq!(status(&mut d).state, Some(State::Jog));
+        // G-code waits while a jog runs (error:9), as GRBL's protocol loop has it.
+        assert_eq!(send(&mut d, "G0 X1\n"), "error:9\r\n");
+        run_for(&mut d, 2.0);
+        assert_eq!(d.position(), [10.0, 0.0, 0.0]);
+        assert_eq!(status(&mut d).state, Some(State::Idle));
+        // The jog's G91 was its own: the parser is still absolute.
+        send(&mut d, "G0 X5\n");
+        run_for(&mut d, 1.0);
+        assert_eq!(d.position(), [5.0, 0.0, 0.0]);
+        // Past the soft limits: error:15 and no alarm; no F: error:22; an M word: error:16.
+        assert_eq!(send(&mut d, "$J=X500 F600\n"), "error:15\r\n");
+        assert_eq!(send(&mut d, "$J=G91 X1\n"), "error:22\r\n");
+        assert_eq!(send(&mut d, "$J=G91 X1 F100 M3\n"), "error:16\r\n");
+        assert!(d.record.alarms.is_empty());
+        // Jog cancel stops a long jog short of its end and leaves the controller idle.
+        send(&mut d, "$J=G91 Y300 F3000\n");
+        run_for(&mut d, 0.5);
+        d.receive(0x85);
+        run_for(&mut d, 1.0);
+        let y = d.position()[1];
+        assert!(y > 1.0 && y < 100.0, "stopped at Y{y}");
+        assert_eq!(status(&mut d).state, Some(State::Idle));
+        run_for(&mut d, 5.0);
+        assert_eq!(d.position()[1], y, "the rest of the jog was dropped");
+    }
+
+    #[test]
+    fn work_offsets_are_reported_and_a_reset_keeps_g54_but_not_g92() {
+        let mut d = device();
+        send(&mut d, "G0 X20 Y10\n");
+        run_for(&mut d, 1.0);
+        assert_eq!(send(&mut d, "G10 L20 P1 X0 Y0\n"), "ok\r\n");
+        let s = status(&mut d);
+        assert_eq!(
+            s.work_offset,
+            Some([20.0, 10.0, 0.0]),
+            "WCO comes after a change"
+        );
+        let table = send(&mut d, "$#\n");
+        assert!(table.contains("[G54:20.000,10.000,0.000]"), "{table}");
+        // Moves are in work coordinates from here.
+        send(&mut d, "G0 X5 Y5\n");
+        run_for(&mut d, 1.0);
+        assert_eq!(d.position(), [25.0, 15.0, 0.0]);
+        send(&mut d, "G92 X0\n");
+        assert!(send(&mut d, "$#\n").contains("[G92:5.000,0.000,0.000]"));
+        d.receive(0x18);
+        d.step(0.0);
+        d.take_output();
+        let table = send(&mut d, "$#\n");
+        assert!(table.contains("[G54:20.000,10.000,0.000]"), "{table}");
+        assert!(table.contains("[G92:0.000,0.000,0.000]"), "{table}");
     }
 
     #[test]

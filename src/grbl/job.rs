@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use crate::estimate;
-use crate::gcode::interpret::{Action, MachineState, Spindle};
+use crate::gcode::interpret::{Action, Extent, MachineState, Spindle};
 use crate::gcode::parse::{Line, LineError, compact, parse_line};
 use crate::gcode::planner::{Limits, PLANNER_BLOCKS};
 use crate::gcode::stepper::SEGMENTS_AHEAD;
@@ -54,7 +54,8 @@ pub struct JobLine {
     pub source: usize,
     /// Estimated machine time at which this line's work is done, seconds from the job's start.
     pub done_at: f64,
-    /// Where the tool is before this line, then after each of its planner blocks.
+    /// Where the tool is before this line, then after each of its planner blocks: machine
+    /// coordinates less the work offset the job starts with (its own G10 or G92 included).
     pub path: Vec<[f64; 3]>,
 }
 
@@ -74,6 +75,10 @@ pub struct Job {
     pub total_seconds: f64,
     /// Whether any line turns the spindle or laser on (M3/M4).
     pub uses_laser: bool,
+    /// Where its moves reach, machine mm with no work offset (add the machine's `WCO`).
+    pub bounds: Option<Extent>,
+    /// Where its moves with the laser on reach: what it marks.
+    pub cut_bounds: Option<Extent>,
 }
 
 impl Job {
@@ -109,7 +114,7 @@ impl Job {
                 }
                 Line::Block(b) => b,
             };
-            let start = state.position;
+            let start = state.machine_position();
             actions.clear();
             state
                 .apply(&block, &mut actions)
@@ -126,7 +131,7 @@ impl Job {
             return Err(JobError::Empty { file: name });
         }
         if state.spindle != Spindle::Off {
-            let start = state.position;
+            let start = state.machine_position();
             sent.push(JobLine {
                 text: "M5".into(),
                 source: 0,
@@ -134,17 +139,51 @@ impl Job {
                 path: vec![start],
             });
         }
-        if let (Some(bed), Some((lo, hi))) = (bed, state.bounds) {
-            check_bed(&name, bed, lo, hi)?;
-        }
         let mut job = Job {
             name,
             lines: sent,
             total_seconds: 0.0,
             uses_laser,
+            bounds: state.bounds,
+            cut_bounds: state.cut_bounds,
         };
+        if let Some(bed) = bed {
+            job.check_on_bed(bed, [0.0; 3])?;
+        }
         job.retime(settings);
         Ok(job)
+    }
+
+    /// What the job marks (its moves with the laser on), or everything it moves through when
+    /// nothing is marked (a bender's job).
+    pub fn marked_bounds(&self) -> Option<Extent> {
+        self.cut_bounds.or(self.bounds)
+    }
+
+    /// Refuses a job that would leave `bed` on a machine whose work coordinates are offset by
+    /// `offset` from its machine coordinates (the `WCO` of its status reports).
+    pub fn check_on_bed(&self, bed: &Bed, offset: [f64; 3]) -> Result<(), JobError> {
+        let Some((lo, hi)) = self.bounds else {
+            return Ok(());
+        };
+        let shift = |p: [f64; 3]| [0, 1, 2].map(|i| p[i] + offset[i]);
+        check_bed(&self.name, bed, shift(lo), shift(hi)).map_err(|e| match e {
+            JobError::OffBed {
+                file,
+                width,
+                height,
+                detail,
+            } if offset[..2] != [0.0, 0.0] => JobError::OffBed {
+                file,
+                width,
+                height,
+                detail: format!(
+                    "{detail} (the machine's work origin is at X{:.3} Y{:.3})",
+                    offset[0], offset[1]
+                ),
+            },
+            e => e,
+        })
     }
 
     /// Fills in the estimator's finishing times for a machine with `settings` (the machine's
@@ -199,13 +238,15 @@ impl Job {
             lines,
             total_seconds: 0.0,
             uses_laser: self.uses_laser,
+            bounds: self.bounds,
+            cut_bounds: self.cut_bounds,
         };
         job.retime(settings);
         job
     }
 
     /// The first line not known to have run, when `acked` lines were acknowledged, `sent`
-    /// lines were sent, and the machine stopped at `position` (work coordinates). GRBL
+    /// lines were sent, and the machine stopped at `position` (in the paths' frame). GRBL
     /// acknowledges a line when it is queued, so the lines still in its planner (at most 15
     /// blocks) or in its step segment buffer (5 segments, each of one block at most) may not
     /// have run; and a line whose `ok` was still on its way when the job
@@ -314,7 +355,35 @@ mod tests {
             lines,
             total_seconds: 40.0,
             uses_laser: false,
+            bounds: None,
+            cut_bounds: None,
         }
+    }
+
+    #[test]
+    fn a_work_offset_that_takes_the_job_off_the_bed_is_named() {
+        let settings = crate::machine::Profile::load("generic-grbl-laser")
+            .unwrap()
+            .grbl
+            .unwrap();
+        let bed = Bed {
+            width_mm: 200.0,
+            height_mm: 200.0,
+            origin: crate::machine::Corner::FrontLeft,
+        };
+        let text = "G21 G90\nG0 X10 Y10\nM4 S500\nG1 X150 Y20 F1000\nM5\n";
+        let job = Job::from_gcode(text, Path::new("j.nc"), &settings, Some(&bed)).unwrap();
+        assert_eq!(
+            job.cut_bounds,
+            Some(([10.0, 10.0, 0.0], [150.0, 20.0, 0.0]))
+        );
+        job.check_on_bed(&bed, [40.0, 0.0, 0.0]).unwrap();
+        let e = job
+            .check_on_bed(&bed, [60.0, 0.0, 0.0])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("10.000 mm past X200"), "{e}");
+        assert!(e.contains("work origin is at X60.000"), "{e}");
     }
 
     #[test]

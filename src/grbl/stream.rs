@@ -15,14 +15,15 @@
 //! `--from-line` resumes.
 
 use std::collections::VecDeque;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::job::{Job, POSITION_TOLERANCE_MM};
 use super::link::Link;
 use super::protocol::{Response, State, Status, alarm_meaning, error_meaning, parse_response};
 use crate::gcode::planner::PLANNER_BLOCKS;
+use crate::machine::Bed;
 use crate::machine::GrblSettings;
 
 /// How lines are paced.
@@ -83,6 +84,8 @@ pub struct Progress {
     pub state: Option<State>,
     /// Work position, mm.
     pub position: Option<[f64; 3]>,
+    /// The last status report whole (feed, power, buffer, overrides).
+    pub report: Option<Box<Status>>,
     pub elapsed: Duration,
     /// Remaining machine time from the estimator, at the line the machine is on.
     pub eta: Option<Duration>,
@@ -125,6 +128,9 @@ pub struct Machine {
     pub version: String,
     /// The profile's settings with the machine's `$$` applied: what the estimate uses.
     pub settings: GrblSettings,
+    /// Work coordinates less machine coordinates: the active system of `$G` plus G92 (`$#`).
+    /// A job's bounds plus this must stay on the bed.
+    pub work_offset: [f64; 3],
 }
 
 /// A finished job.
@@ -198,8 +204,22 @@ pub enum StreamError {
     Command { command: String, code: u8 },
     #[error("check mode found {} line(s) GRBL refuses: {}", .0.len(), .0.iter().map(|f| f.to_string()).collect::<Vec<_>>().join("; "))]
     CheckFailed(Vec<LineFault>),
+    /// The job is fine, but not where the machine's work origin puts it.
+    #[error("{0}")]
+    OffBed(String),
+    #[error("--from-line {0}: the job has no such line")]
+    NoSuchLine(usize),
     #[error("{0}")]
     Stopped(Stop),
+}
+
+/// How a checked job runs once the controller is found.
+#[derive(Debug, Clone, Default)]
+pub struct JobPlan {
+    /// Resume at this line of the job file (a stop report's line).
+    pub from_line: Option<usize>,
+    /// The bed the job must stay on, with the machine's work offset added.
+    pub bed: Option<Bed>,
 }
 
 /// The driver on one link.
@@ -209,11 +229,16 @@ pub struct Driver<'a> {
     cancel: Arc<AtomicBool>,
     /// Set: hold the job (`!`); cleared: resume it (`~`). The studio's Hold and Resume.
     pause: Option<Arc<AtomicBool>>,
+    /// Realtime bytes (overrides) to send at the next look; never counted against the buffer.
+    realtime: Option<Arc<Mutex<VecDeque<u8>>>>,
     /// Whether a `!` is in force.
     held: bool,
     status: Option<Status>,
     /// Last work coordinate offset seen (`WCO:` comes only now and then).
     offset: [f64; 3],
+    /// The offset when the running job began: its lines' paths are machine coordinates less
+    /// this (a job may move the work origin itself).
+    job_base: [f64; 3],
     last_heard: Instant,
     last_poll: Instant,
 }
@@ -229,9 +254,11 @@ impl<'a> Driver<'a> {
             options,
             cancel,
             pause: None,
+            realtime: None,
             held: false,
             status: None,
             offset: [0.0; 3],
+            job_base: [0.0; 3],
             last_heard: now,
             last_poll: now - Duration::from_secs(1),
         }
@@ -243,12 +270,19 @@ impl<'a> Driver<'a> {
         self
     }
 
+    /// Sends the bytes `queue` collects (feed and power overrides from the page) as they come.
+    pub fn with_realtime(mut self, queue: Arc<Mutex<VecDeque<u8>>>) -> Self {
+        self.realtime = Some(queue);
+        self
+    }
+
     fn cancelled(&self) -> bool {
         self.cancel.load(Ordering::SeqCst)
     }
 
-    /// Sends feed hold or cycle resume when the pause flag has changed since the last look.
-    async fn follow_pause(&mut self) -> Result<(), String> {
+    /// Sends feed hold or cycle resume when the pause flag has changed since the last look,
+    /// and any realtime bytes queued.
+    async fn follow_controls(&mut self) -> Result<(), String> {
         let want = self
             .pause
             .as_ref()
@@ -257,7 +291,47 @@ impl<'a> Driver<'a> {
             self.link.write(if want { b"!" } else { b"~" }).await?;
             self.held = want;
         }
+        let bytes: Vec<u8> = match &self.realtime {
+            Some(q) => q.lock().expect("realtime queue").drain(..).collect(),
+            None => Vec::new(),
+        };
+        if !bytes.is_empty() {
+            self.link.write(&bytes).await?;
+        }
         Ok(())
+    }
+
+    /// The last status report.
+    pub fn status(&self) -> Option<&Status> {
+        self.status.as_ref()
+    }
+
+    /// The last work coordinate offset the controller reported.
+    pub fn work_offset(&self) -> [f64; 3] {
+        self.offset
+    }
+
+    /// Polls `?` when due and waits at most `wait` for one line: what an open connection does
+    /// between commands.
+    pub async fn listen(&mut self, wait: Duration) -> Result<Option<Response>, String> {
+        self.poll_status_if_due().await?;
+        self.receive(wait).await
+    }
+
+    /// Sends one line without waiting for its answer (a command whose `ok` comes only when its
+    /// motion ends, such as `$H`; the caller reads the answer with [`Self::listen`]).
+    pub async fn send(&mut self, line: &str) -> Result<(), String> {
+        self.link.send_line(line).await
+    }
+
+    /// Sends realtime bytes at once (outside a job: jog cancel, overrides).
+    pub async fn realtime(&mut self, bytes: &[u8]) -> Result<(), String> {
+        self.link.write(bytes).await
+    }
+
+    /// Whether nothing was heard for longer than the timeout.
+    pub fn silent(&self) -> bool {
+        self.last_heard.elapsed() > self.options.timeout
     }
 
     /// Reads one line (waiting at most `wait`) and keeps the status up to date.
@@ -271,7 +345,13 @@ impl<'a> Driver<'a> {
             if let Some(o) = s.work_offset {
                 self.offset = o;
             }
-            self.status = Some(s.clone());
+            // GRBL sends `WCO:` and `Ov:` only now and then: the last ones stand until then.
+            let mut s = s.clone();
+            s.work_offset = Some(self.offset);
+            if s.overrides.is_none() {
+                s.overrides = self.status.as_ref().and_then(|old| old.overrides);
+            }
+            self.status = Some(s);
         }
         Ok(Some(r))
     }
@@ -297,6 +377,17 @@ impl<'a> Driver<'a> {
         })
     }
 
+    /// Where the head is in the running job's frame (its lines' paths): the machine position
+    /// less the offset the job began with.
+    fn job_position(&self) -> Option<[f64; 3]> {
+        let s = self.status.as_ref()?;
+        let machine = s.machine_position.or_else(|| {
+            s.work_position
+                .map(|w| [0, 1, 2].map(|i| w[i] + self.offset[i]))
+        })?;
+        Some([0, 1, 2].map(|i| machine[i] - self.job_base[i]))
+    }
+
     /// Finds the controller, checks its state and settings. Returns what it is.
     pub async fn connect(
         &mut self,
@@ -305,17 +396,46 @@ impl<'a> Driver<'a> {
         events: &mut dyn FnMut(Event),
     ) -> Result<Machine, StreamError> {
         let version = self.hello().await?;
-        // A fresh status after the banner.
+        self.ready_for_job(profile, laser_job, &version, events)
+            .await
+    }
+
+    /// Finds the controller and reads what it is, for a connection that stays open (the
+    /// studio's control panel): an alarm is left for the user to clear, not refused.
+    pub async fn open(&mut self, profile: &GrblSettings) -> Result<Machine, StreamError> {
+        let version = self.hello().await?;
+        self.fresh_status().await?;
+        self.identify(profile, &version, &mut |_| {}).await
+    }
+
+    /// Waits for a status report newer than any seen so far.
+    async fn fresh_status(&mut self) -> Result<State, StreamError> {
         self.status = None;
+        self.last_poll = Instant::now() - self.options.status_interval;
         let deadline = Instant::now() + self.options.timeout;
-        while self.state().is_none() {
+        loop {
+            if let Some(state) = self.state() {
+                return Ok(state);
+            }
             if Instant::now() > deadline {
                 return Err(StreamError::NoController);
             }
             self.poll_status_if_due().await.map_err(StreamError::Port)?;
             self.receive(TICK).await.map_err(StreamError::Port)?;
         }
-        match self.state().expect("a state") {
+    }
+
+    /// A controller found (its banner or version known) made ready for a job: idle (or
+    /// unlocked when asked), its `$$`, version and work offset read, laser mode checked for a
+    /// laser job. The studio calls this before each job on its open connection.
+    pub async fn ready_for_job(
+        &mut self,
+        profile: &GrblSettings,
+        laser_job: bool,
+        version: &str,
+        events: &mut dyn FnMut(Event),
+    ) -> Result<Machine, StreamError> {
+        match self.fresh_status().await? {
             State::Alarm => {
                 if !self.options.unlock {
                     return Err(StreamError::Locked(None));
@@ -330,6 +450,21 @@ impl<'a> Driver<'a> {
             State::Idle | State::Check => {}
             other => return Err(StreamError::Busy(other)),
         }
+        let machine = self.identify(profile, version, events).await?;
+        if laser_job && !machine.settings.laser_mode && !self.options.allow_no_laser_mode {
+            return Err(StreamError::NoLaserMode);
+        }
+        Ok(machine)
+    }
+
+    /// Reads `$$` (noting where it differs from the profile), `$I` and the work offset
+    /// (`$G`'s coordinate system plus G92, from `$#`).
+    async fn identify(
+        &mut self,
+        profile: &GrblSettings,
+        version: &str,
+        events: &mut dyn FnMut(Event),
+    ) -> Result<Machine, StreamError> {
         let mut settings = *profile;
         let dump = self.command("$$").await?;
         let mut lines = Vec::new();
@@ -348,9 +483,6 @@ impl<'a> Driver<'a> {
                 "{difference}: the machine's value is used for the estimate"
             )));
         }
-        if laser_job && !settings.laser_mode && !self.options.allow_no_laser_mode {
-            return Err(StreamError::NoLaserMode);
-        }
         // `$I` names the build even when no banner came (the controller was already running).
         let version = match self.command("$I").await {
             Ok(lines) => lines
@@ -361,14 +493,83 @@ impl<'a> Driver<'a> {
                     }
                     _ => None,
                 })
-                .unwrap_or(version),
-            Err(_) => version,
+                .unwrap_or_else(|| version.to_string()),
+            Err(_) => version.to_string(),
         };
-        Ok(Machine { version, settings })
+        let work_offset = self.read_work_offset().await?;
+        Ok(Machine {
+            version,
+            settings,
+            work_offset,
+        })
     }
 
-    /// Waits for a banner or a status report; soft-resets once if neither comes.
-    async fn hello(&mut self) -> Result<String, StreamError> {
+    /// The offset of work coordinates from machine coordinates: the coordinate system `$G`
+    /// names, plus G92, as `$#` lists them.
+    pub async fn read_work_offset(&mut self) -> Result<[f64; 3], StreamError> {
+        let modes = self.command("$G").await?;
+        let system = modes
+            .iter()
+            .find_map(|r| match r {
+                Response::Message { kind, text } if kind == "GC" => text
+                    .split_whitespace()
+                    .find(|w| w.len() == 3 && w.starts_with("G5"))
+                    .map(str::to_string),
+                _ => None,
+            })
+            .unwrap_or_else(|| "G54".into());
+        let table = self.command("$#").await?;
+        let offset_of = |name: &str| {
+            table.iter().find_map(|r| match r {
+                Response::Message { kind, text } if kind == name => {
+                    let v: Vec<f64> = text.split(',').filter_map(|t| t.parse().ok()).collect();
+                    (v.len() >= 3).then(|| [v[0], v[1], v[2]])
+                }
+                _ => None,
+            })
+        };
+        let base = offset_of(&system).unwrap_or([0.0; 3]);
+        let g92 = offset_of("G92").unwrap_or([0.0; 3]);
+        let offset = [0, 1, 2].map(|i| base[i] + g92[i]);
+        self.offset = offset;
+        Ok(offset)
+    }
+
+    /// Streams `job` on the controller `machine` describes (found by [`Self::connect`] or
+    /// [`Self::ready_for_job`]): refused if the machine's work offset takes it off the bed,
+    /// timed with the machine's own settings, resumed from the plan's line when asked, run in
+    /// check mode first when the options say so.
+    pub async fn stream_job(
+        &mut self,
+        mut job: Job,
+        plan: &JobPlan,
+        machine: &Machine,
+        events: &mut dyn FnMut(Event),
+    ) -> Result<Summary, StreamError> {
+        if let Some(bed) = &plan.bed {
+            job.check_on_bed(bed, machine.work_offset)
+                .map_err(|e| StreamError::OffBed(e.to_string()))?;
+        }
+        if let Some(from) = plan.from_line {
+            let index = job
+                .lines
+                .iter()
+                .position(|l| l.source >= from)
+                .ok_or(StreamError::NoSuchLine(from))?;
+            job = job.resume_from(index, &machine.settings);
+        } else {
+            job.retime(&machine.settings);
+        }
+        if self.options.check_first {
+            events(Event::Notice("check mode ($C)".into()));
+            self.check(&job).await?;
+        }
+        self.run(&job, events).await
+    }
+
+    /// Waits for a banner or a status report; soft-resets once if neither comes. Returns the
+    /// version the banner names.
+    pub async fn hello(&mut self) -> Result<String, StreamError> {
         for reset in [false, true] {
             if reset {
                 self.link.write(&[0x18]).await.map_err(StreamError::Port)?;
@@ -388,9 +589,9 @@ impl<'a> Driver<'a> {
         Err(StreamError::NoController)
     }
 
-    /// A `$` command, send-response (EEPROM writes must not overlap other lines). Returns the
-    /// lines before its `ok`.
-    async fn command(&mut self, command: &str) -> Result<Vec<Response>, StreamError> {
+    /// A `$` command (or one line from a console), send-response (EEPROM writes must not
+    /// overlap other lines). Returns the lines before its `ok`.
+    pub async fn command(&mut self, command: &str) -> Result<Vec<Response>, StreamError> {
         self.link
             .send_line(command)
             .await
@@ -445,6 +646,7 @@ impl<'a> Driver<'a> {
         events: &mut dyn FnMut(Event),
     ) -> Result<Summary, StreamError> {
         let started = Instant::now();
+        self.job_base = self.offset;
         let total = job.lines.len();
         let budget = match self.options.protocol {
             Protocol::CharacterCounting { rx_buffer } => rx_buffer,
@@ -465,7 +667,7 @@ impl<'a> Driver<'a> {
                 stop_reason = Some("stopped by the user (Ctrl-C or Stop)".into());
                 break;
             }
-            if let Err(why) = self.follow_pause().await {
+            if let Err(why) = self.follow_controls().await {
                 stop_reason = Some(why);
                 port_failed = true;
                 break;
@@ -597,7 +799,7 @@ impl<'a> Driver<'a> {
         } else {
             self.halt().await
         };
-        let position = if halted { self.position() } else { None };
+        let position = if halted { self.job_position() } else { None };
         let resume = job.first_not_run(acked, next, position);
         let source_at = |i: usize| {
             job.lines[i..]
@@ -647,7 +849,7 @@ impl<'a> Driver<'a> {
             if self.cancelled() {
                 return Some("stopped by the user (Ctrl-C or Stop)".into());
             }
-            if let Err(why) = self.follow_pause().await {
+            if let Err(why) = self.follow_controls().await {
                 return Some(why);
             }
             if let Err(why) = self.poll_status_if_due().await {
@@ -667,7 +869,7 @@ impl<'a> Driver<'a> {
                         .is_none_or(|(blocks, _)| blocks as usize >= PLANNER_BLOCKS);
                     let idle = matches!(s.state, Some(State::Idle) | Some(State::Check));
                     let checking = s.state == Some(State::Check);
-                    let at_end = match (end, self.position()) {
+                    let at_end = match (end, self.job_position()) {
                         (Some(e), Some(p)) => {
                             (0..3).all(|i| (e[i] - p[i]).abs() < POSITION_TOLERANCE_MM) || checking
                         }
@@ -699,7 +901,7 @@ impl<'a> Driver<'a> {
 
     /// Feed hold, wait for the machine to stop, soft reset, wait for the banner. Returns
     /// whether the controller confirmed the reset.
-    async fn halt(&mut self) -> bool {
+    pub async fn halt(&mut self) -> bool {
         if self.link.write(b"!").await.is_err() {
             return false;
         }
@@ -754,13 +956,14 @@ impl<'a> Driver<'a> {
         faults: &[LineFault],
     ) -> Progress {
         let position = self.position();
-        let on = job.first_not_run(acked, sent, position);
+        let on = job.first_not_run(acked, sent, self.job_position());
         let done = on.checked_sub(1).map_or(0.0, |i| job.lines[i].done_at);
         Progress {
             acked,
             total: job.lines.len(),
             state: self.state(),
             position,
+            report: self.status.clone().map(Box::new),
             elapsed: started.elapsed(),
             eta: Some(Duration::from_secs_f64((job.total_seconds - done).max(0.0))),
             errors: faults.len(),

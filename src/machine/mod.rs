@@ -141,6 +141,10 @@ pub struct GrblSettings {
     /// `$1`, ms: how long the steppers are held each time motion runs dry (255: always on).
     #[serde(default = "default_idle_lock")]
     pub stepper_idle_lock_ms: u32,
+    /// `$22`: the machine has limit switches and homes with `$H` (it then powers up
+    /// alarm-locked until homed or unlocked).
+    #[serde(default)]
+    pub homing: bool,
 }
 
 fn default_rx_buffer() -> usize {
@@ -469,6 +473,7 @@ impl GrblSettings {
                 30 => self.spindle_max = positive(number)?,
                 31 => self.spindle_min = number,
                 32 => self.laser_mode = number != 0.0,
+                22 => self.homing = number != 0.0,
                 110 => self.max_rate_mm_min.x = positive(number)?,
                 111 => self.max_rate_mm_min.y = positive(number)?,
                 112 => self.max_rate_mm_min.z = positive(number)?,

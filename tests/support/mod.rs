@@ -1,12 +1,29 @@
-//! The real `sld` binary for tests: [`sld_stdout`] runs a command to success, and a real
+//! The real `sld` binary for tests: [`sld_stdout`] runs a command to success, a real
 //! `sld studio` process for the studio's tests is started on a free port, its address read
-//! from what it prints, killed when dropped.
+//! from what it prints, killed when dropped, and a real `sld sim` process gives a simulated
+//! controller on a pseudo-terminal with its log and its reports.
 
 #![allow(dead_code)]
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Collects a child's output lines on a thread of their own.
+fn collect(stream: impl Read + Send + 'static) -> Arc<Mutex<String>> {
+    let text = Arc::new(Mutex::new(String::new()));
+    let sink = text.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stream).lines().map_while(Result::ok) {
+            let mut t = sink.lock().unwrap();
+            t.push_str(&line);
+            t.push('\n');
+        }
+    });
+    text
+}
 
 /// Runs `sld ARGS`, asserts it succeeded (its stderr as the message) and returns its stdout.
 pub fn sld_stdout(args: &[&str]) -> String {
@@ -29,28 +46,76 @@ pub struct Studio {
     pub url: String,
     /// `127.0.0.1:PORT`.
     pub host: String,
+    /// The address as printed, token included when there is one.
+    pub printed: String,
+    stderr: Arc<Mutex<String>>,
 }
 
 impl Studio {
     pub fn start() -> Studio {
+        Self::start_with(&[])
+    }
+
+    /// `sld studio --port 0 --quiet ARGS`.
+    pub fn start_with(args: &[&str]) -> Studio {
         let mut child = Command::new(env!("CARGO_BIN_EXE_sld"))
             .args(["studio", "--port", "0", "--quiet"])
+            .args(args)
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
+            .stderr(Stdio::piped())
             .spawn()
             .expect("sld studio starts");
+        let stderr = collect(child.stderr.take().unwrap());
         let mut line = String::new();
         BufReader::new(child.stdout.take().unwrap())
             .read_line(&mut line)
             .unwrap();
-        let url = line
+        let printed = line
             .trim()
             .strip_prefix("studio: ")
             .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .to_string();
+        let url = printed
+            .split('?')
+            .next()
+            .unwrap()
             .trim_end_matches('/')
             .to_string();
         let host = url.trim_start_matches("http://").to_string();
-        Studio { child, url, host }
+        Studio {
+            child,
+            url,
+            host,
+            printed,
+            stderr,
+        }
+    }
+
+    /// What the studio printed on stderr so far.
+    pub fn stderr(&self) -> String {
+        self.stderr.lock().unwrap().clone()
+    }
+
+    /// Ctrl-C (SIGINT), as a user's terminal sends it.
+    pub fn interrupt(&self) {
+        let ok = Command::new("kill")
+            .args(["-INT", &self.child.id().to_string()])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "kill -INT");
+    }
+
+    /// Waits for the process to end (at most `limit`).
+    pub fn wait_exit(&mut self, limit: Duration) -> Option<ExitStatus> {
+        let end = Instant::now() + limit;
+        while Instant::now() < end {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
     }
 
     /// An HTTP client that reads error statuses as answers.
@@ -150,4 +215,137 @@ impl Drop for Studio {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// A `sld sim` process: its port, what it printed, and the lines it accepted (`--log`).
+pub struct SimProcess {
+    child: Child,
+    pub port: String,
+    stdout: Arc<Mutex<String>>,
+    log: tempfile::NamedTempFile,
+    /// Where [`Self::wait_for`] goes on looking.
+    seen: std::cell::Cell<usize>,
+}
+
+impl SimProcess {
+    /// `sld sim --machine MACHINE --time-scale SCALE`.
+    pub fn start(machine: &str, scale: f64) -> SimProcess {
+        Self::start_with(&["--machine", machine, "--time-scale", &scale.to_string()])
+    }
+
+    /// `sld sim ARGS --log FILE`.
+    pub fn start_with(args: &[&str]) -> SimProcess {
+        let log = tempfile::NamedTempFile::new().unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_sld"))
+            .arg("sim")
+            .args(args)
+            .arg("--log")
+            .arg(log.path())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("sld sim starts");
+        let mut out = BufReader::new(child.stdout.take().unwrap());
+        let mut line = String::new();
+        out.read_line(&mut line).unwrap();
+        let port = line
+            .trim()
+            .strip_prefix("port: ")
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .to_string();
+        let stdout = collect(out);
+        SimProcess {
+            child,
+            port,
+            stdout,
+            log,
+            seen: std::cell::Cell::new(0),
+        }
+    }
+
+    /// The lines the controller accepted so far.
+    pub fn accepted(&self) -> Vec<String> {
+        std::fs::read_to_string(self.log.path())
+            .unwrap()
+            .lines()
+            .map(str::to_string)
+            .collect()
+    }
+
+    /// What the simulator printed so far.
+    pub fn reports(&self) -> String {
+        self.stdout.lock().unwrap().clone()
+    }
+
+    /// Waits until the last line printed satisfies `ok`; returns it.
+    pub fn wait_report(&self, what: &str, ok: impl Fn(&str) -> bool) -> String {
+        let end = Instant::now() + Duration::from_secs(60);
+        loop {
+            let text = self.reports();
+            if let Some(last) = text.lines().last().filter(|l| ok(l)) {
+                return last.to_string();
+            }
+            assert!(Instant::now() < end, "waiting for {what}: {text}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Waits for a line containing `needle` printed after the one the last wait found.
+    pub fn wait_for(&self, needle: &str) -> String {
+        let end = Instant::now() + Duration::from_secs(20);
+        loop {
+            let text = self.reports();
+            let lines: Vec<&str> = text.lines().collect();
+            if let Some(i) = (self.seen.get()..lines.len()).find(|&i| lines[i].contains(needle)) {
+                self.seen.set(i + 1);
+                return lines[i].to_string();
+            }
+            assert!(
+                Instant::now() < end,
+                "sld sim never printed {needle:?}: {text}"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for SimProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A PNG whose header claims `width` × `height` pixels (and whose data is one pixel's): what a
+/// decompression bomb looks like to a server that reads headers first.
+pub fn png_claiming(width: u32, height: u32) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    image::RgbImage::new(1, 1)
+        .write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .unwrap();
+    // The IHDR chunk: length at 8, type at 12, width and height at 16 and 20, CRC at 29.
+    bytes[16..20].copy_from_slice(&width.to_be_bytes());
+    bytes[20..24].copy_from_slice(&height.to_be_bytes());
+    let crc = crc32(&bytes[12..29]);
+    bytes[29..33].copy_from_slice(&crc.to_be_bytes());
+    bytes
+}
+
+/// CRC-32 (ISO 3309), as PNG chunks carry it.
+fn crc32(data: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in data {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
 }

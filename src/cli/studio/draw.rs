@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
-use axum::http::header;
+use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
 use axum::response::sse::{KeepAlive, Sse};
 use clap::Parser as _;
@@ -55,9 +55,11 @@ pub struct Image {
     path: PathBuf,
 }
 
-/// A finished drawing: the `.sld.json` file `sld generate` wrote.
+/// A finished drawing: the `.sld.json` file `sld generate` wrote, and the upload it was drawn
+/// from (none for a letter).
 pub struct Stored {
     pub path: PathBuf,
+    pub image: Option<u64>,
 }
 
 /// A generation running (or finished) in the background.
@@ -111,12 +113,43 @@ pub fn label(name: Option<&str>) -> String {
     }
 }
 
-/// `POST /api/images?name=FILE` with the image as the body.
+/// `POST /api/images?name=FILE` with the image as the body: refused over the byte limit (as
+/// it arrives) and over the pixel limit (from its header, before anything is decoded).
 pub async fn upload(
     State(studio): State<Shared>,
     Query(q): Query<UploadQuery>,
-    body: Bytes,
+    request: axum::extract::Request,
 ) -> Result<Json<serde_json::Value>, Failure> {
+    let too_big = || {
+        Failure(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            format!(
+                "the file is over the {} MB the studio takes: make it smaller (the drawing \
+                 needs no more than about 2000 pixels across)",
+                super::UPLOAD_LIMIT / (1024 * 1024)
+            ),
+        )
+    };
+    let declared = request
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<usize>().ok());
+    if declared.is_some_and(|n| n > super::UPLOAD_LIMIT) {
+        // Read what was sent (without keeping it), up to a bound, so that the client is
+        // still listening for the answer when it comes.
+        let mut stream = request.into_body().into_data_stream();
+        let mut drained = 0;
+        while drained <= 4 * super::UPLOAD_LIMIT
+            && let Some(Ok(chunk)) = stream.next().await
+        {
+            drained += chunk.len();
+        }
+        return Err(too_big());
+    }
+    let body: Bytes = axum::body::to_bytes(request.into_body(), super::UPLOAD_LIMIT)
+        .await
+        .map_err(|_| too_big())?;
     let format = image::guess_format(&body)
         .map_err(|_| Failure::bad("not an image sld reads (PNG, JPEG, GIF, BMP)"))?;
     let ext = match format {
@@ -126,6 +159,11 @@ pub async fn upload(
         image::ImageFormat::Bmp => "bmp",
         _ => return Err(Failure::bad("not an image sld reads (PNG, JPEG, GIF, BMP)")),
     };
+    let (w, h) = image::ImageReader::with_format(std::io::Cursor::new(&body), format)
+        .into_dimensions()
+        .map_err(|e| Failure::bad(format!("the image cannot be read: {e}")))?;
+    sld::generate::target::check_image_size(w, h)
+        .map_err(|why| Failure(StatusCode::PAYLOAD_TOO_LARGE, why))?;
     let id = studio.id();
     let path = studio
         .folder(id)?
@@ -182,8 +220,8 @@ pub fn option_args(
                 )));
             }
         };
-        out.push(format!("--{key}"));
-        out.push(text);
+        // One `--key=value` word: a value such as `-5` is then the option's, not a flag.
+        out.push(format!("--{key}={text}"));
     }
     Ok(out)
 }
@@ -216,7 +254,8 @@ pub async fn start(
         super::machine::profile(machine)?;
     }
     argv.extend(option_args(&request.options, &KNOBS)?);
-    let line = GenerateLine::try_parse_from(&argv).map_err(|e| Failure::bad(e.render()))?;
+    let line =
+        GenerateLine::try_parse_from(&argv).map_err(|e| Failure::bad(super::clap_message(&e)))?;
     let (frames, _) = watch::channel(Frame {
         kind: "stage",
         message: "starting".into(),
@@ -228,6 +267,7 @@ pub async fn start(
     });
     studio.draws.lock().expect("draws").insert(id, job.clone());
     let studio = studio.clone();
+    let image = request.image;
     tokio::task::spawn_blocking(move || {
         let last = match run(&line.args, &job) {
             Ok(path) => {
@@ -236,7 +276,7 @@ pub async fn start(
                     .drawings
                     .lock()
                     .expect("drawings")
-                    .insert(drawing, Stored { path });
+                    .insert(drawing, Stored { path, image });
                 Frame {
                     kind: "done",
                     drawing: Some(drawing),
@@ -250,7 +290,7 @@ pub async fn start(
             },
             Err(e) => Frame {
                 kind: "error",
-                message: format!("{e:#}"),
+                message: super::without_paths(&format!("{e:#}")),
                 ..Frame::default()
             },
         };
@@ -340,6 +380,55 @@ pub async fn cancel(
     Ok(Json(serde_json::json!({ "cancelling": id })))
 }
 
+/// `GET /api/drawings/{id}/curve`: the drawing as its real curve, the SVG path of its cubic
+/// Béziers in the source image's pixel frame (what `sld export --format svg` writes), with
+/// the frame's size and the image it was drawn from.
+pub async fn curve(
+    State(studio): State<Shared>,
+    Path(id): Path<u64>,
+) -> Result<Json<serde_json::Value>, Failure> {
+    let image = studio
+        .drawings
+        .lock()
+        .expect("drawings")
+        .get(&id)
+        .map(|s| s.image)
+        .ok_or_else(|| Failure::missing("drawing"))?;
+    let drawing = sld::drawing::Drawing::read(&stored(&studio, id)?)
+        .map_err(|e| Failure::from(anyhow::anyhow!("{e}")))?;
+    let path = sld::drawing::svg::source_path(&drawing, 0.05);
+    Ok(Json(serde_json::json!({
+        "d": path.to_svg(),
+        "width": drawing.source.width,
+        "height": drawing.source.height,
+        "stroke_px": drawing.stroke_width_px * drawing.source.scale,
+        "filled": drawing.curve.widths().is_some(),
+        "image": image,
+    })))
+}
+
+/// `GET /api/images/{id}`: an uploaded image, for the page's underlay.
+pub async fn image(
+    State(studio): State<Shared>,
+    Path(id): Path<u64>,
+) -> Result<impl IntoResponse, Failure> {
+    let path = studio
+        .images
+        .lock()
+        .expect("images")
+        .get(&id)
+        .map(|i| i.path.clone())
+        .ok_or_else(|| Failure::missing("image"))?;
+    let bytes = std::fs::read(&path).map_err(|e| Failure::from(anyhow::anyhow!("{e}")))?;
+    let kind = match path.extension().and_then(|e| e.to_str()) {
+        Some("png") => "image/png",
+        Some("jpg") => "image/jpeg",
+        Some("gif") => "image/gif",
+        _ => "image/bmp",
+    };
+    Ok(([(header::CONTENT_TYPE, kind)], bytes))
+}
+
 /// The stored drawing `id`.
 pub fn stored(studio: &Shared, id: u64) -> Result<PathBuf, Failure> {
     studio
@@ -349,23 +438,6 @@ pub fn stored(studio: &Shared, id: u64) -> Result<PathBuf, Failure> {
         .get(&id)
         .map(|s| s.path.clone())
         .ok_or_else(|| Failure::missing("drawing"))
-}
-
-/// `GET /api/drawings/{id}/path`: the drawing's curve as a polyline (canvas pixels), for a page
-/// that comes back to it.
-pub async fn path(
-    State(studio): State<Shared>,
-    Path(id): Path<u64>,
-) -> Result<Json<serde_json::Value>, Failure> {
-    let drawing = sld::drawing::Drawing::read(&stored(&studio, id)?)
-        .map_err(|e| Failure::from(anyhow::anyhow!("{e}")))?;
-    let path: Vec<[f32; 2]> = drawing
-        .curve
-        .sample(FRAME_SAMPLES)
-        .iter()
-        .map(|p| [p.x as f32, p.y as f32])
-        .collect();
-    Ok(Json(serde_json::json!({ "path": path })))
 }
 
 /// `GET /api/drawings/{id}`: the `.sld.json` file, byte for byte.

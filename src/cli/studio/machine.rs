@@ -32,10 +32,20 @@ pub const LASER_OPTIONS: [&str; 11] = [
     "arcs",
 ];
 
-/// Options of `sld export` for wire and embroidery the page may set.
-const WIRE_AND_STITCH_OPTIONS: [&str; 12] = [
+/// Options of `sld export` a wire bender's job takes: its size and tolerance, `--force` and
+/// `--hop`.
+pub const WIRE_OPTIONS: [&str; 7] = [
+    "width-mm",
+    "height-mm",
+    "rotate",
+    "tolerance",
     "force",
     "hop",
+    "at",
+];
+
+/// Options of `sld export` for embroidery the page may set.
+const STITCH_OPTIONS: [&str; 10] = [
     "style",
     "stitch-mm",
     "bean-repeats",
@@ -49,18 +59,47 @@ const WIRE_AND_STITCH_OPTIONS: [&str; 12] = [
 ];
 
 fn machine_options() -> Vec<&'static str> {
-    LASER_OPTIONS
+    let mut all: Vec<&str> = LASER_OPTIONS
         .iter()
-        .chain(&WIRE_AND_STITCH_OPTIONS)
+        .chain(&WIRE_OPTIONS)
+        .chain(&STITCH_OPTIONS)
         .copied()
-        .collect()
+        .collect();
+    all.sort_unstable();
+    all.dedup();
+    all
 }
 
-/// `GET /api/machines`: the built-in profiles.
+/// `GET /api/machines`: the built-in profiles, with what the page's controls need: the bed
+/// or hoops, whether a GRBL controller drives it (it can be connected to and sent jobs) and
+/// has homing, the laser's defaults and full power.
 pub async fn machines() -> Json<serde_json::Value> {
     let list: Vec<_> = Profile::builtin()
         .iter()
-        .map(|p| json!({ "name": p.name, "kind": p.kind.to_string(), "summary": p.summary() }))
+        .map(|p| {
+            json!({
+                "name": p.name,
+                "kind": p.kind.to_string(),
+                "summary": p.summary(),
+                "bed": p.bed.map(|b| [b.width_mm, b.height_mm]),
+                "hoops": p.embroidery.as_ref().map(|e| &e.hoops),
+                "grbl": p.grbl.is_some(),
+                "homing": p.grbl.is_some_and(|g| g.homing),
+                "spindle_max": p.grbl.map(|g| g.spindle_max),
+                "laser": p.laser.map(|l| json!({ "feed_mm_min": l.feed_mm_min, "power_percent": l.power_percent })),
+            })
+        })
+        .collect();
+    Json(json!(list))
+}
+
+/// `GET /api/threads`: the thread colours `--thread` takes by name.
+pub async fn threads() -> Json<serde_json::Value> {
+    let list: Vec<_> = sld::export::embroidery::palette::BROTHER
+        .iter()
+        .map(
+            |(name, [r, g, b])| json!({ "name": name, "color": format!("#{r:02x}{g:02x}{b:02x}") }),
+        )
         .collect();
     Json(json!(list))
 }
@@ -112,7 +151,7 @@ fn export_args(
     argv.extend(option_args(&request.options, &machine_options())?);
     ExportLine::try_parse_from(&argv)
         .map(|l| l.args)
-        .map_err(|e| Failure::bad(e.render()))
+        .map_err(|e| Failure::bad(super::clap_message(&e)))
 }
 
 /// `POST /api/export`: the bytes `sld export` writes with the same options.
@@ -131,15 +170,23 @@ pub async fn export(
         .and_then(|n| n.to_str())
         .map_or("drawing", |n| n.trim_end_matches(".sld.json"))
         .to_string();
-    let ext = match format.as_str() {
-        "bends" => "csv",
-        "bends-json" => "json",
-        "diwire" => "txt",
-        "wire-gcode" => "nc",
-        "gcode" => "nc",
-        other => other,
+    // Named by format, as a maker files them: deer.nc, deer-wire.nc, deer-bends.csv, …
+    let suffix = match format.as_str() {
+        "bends" => "-bends.csv",
+        "bends-json" => "-bends.json",
+        "diwire" => "-diwire.txt",
+        "wire-gcode" => "-wire.nc",
+        "gcode" => ".nc",
+        "dst" => ".dst",
+        "pes" => ".pes",
+        "svg" => ".svg",
+        other => {
+            return Err(Failure::bad(format!(
+                "format {other:?}: not one sld exports"
+            )));
+        }
     };
-    let name = format!("{stem}.{ext}");
+    let name = format!("{stem}{suffix}");
     let output = studio.folder(id)?.join(&name);
     let args = export_args(&studio, &request, &format, &output)?;
     tokio::task::spawn_blocking(move || {
