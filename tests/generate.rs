@@ -321,7 +321,7 @@ fn targets_come_from_alpha_or_segmentation() {
     // A photo: the subject is the face — both eyes and the nose inside, a quarter of the
     // frame or more — not a patch of fur.
     let c = Target::from_file(Path::new("fixtures/chelsea.png"), &SubjectChoice::Auto).unwrap();
-    assert_eq!(c.method, SubjectMethod::ColourModel);
+    assert_eq!(c.method, SubjectMethod::Saliency);
     let src_area: f64 = {
         let f = c.frame;
         c.mask_area() as f64 * f.scale * f.scale / (f.width as f64 * f.height as f64)
@@ -611,7 +611,7 @@ fn a_photo_like_ball_is_drawn_as_its_outline() {
     let mut p = GenerateParams::default();
     p.optimize.steps = 600;
     let g = generate::generate(&Source::Image(path), &p, |_| ControlFlow::Continue(())).unwrap();
-    assert_eq!(g.target.method, SubjectMethod::ColourModel);
+    assert_eq!(g.target.method, SubjectMethod::Saliency);
     // Every point of the curve lies near the ball's rim (radius 80 image px).
     let d = &g.drawing;
     let worst = d

@@ -326,22 +326,36 @@ fn sld_bench_route_times_the_parts_of_a_route_it_plans_to_its_goal() {
         .unwrap_or_else(|| panic!("no row for the zebra:\n{text}"));
     let cells: Vec<&str> = row.split('|').map(str::trim).collect();
     let (fragments, chosen): (usize, usize) =
-        (cells[2].parse().unwrap(), cells[3].parse().unwrap());
+        (cells[3].parse().unwrap(), cells[4].parse().unwrap());
     assert!(0 < chosen && chosen < fragments, "{row}");
-    // "3296 (5840)": the route's length and TSP art's; the route comes within 2 % of its goal.
-    let lengths: Vec<f64> = cells[4]
-        .split(|c: char| c == '(' || c == ')' || c.is_whitespace())
-        .filter_map(|s| s.parse().ok())
-        .collect();
-    let goal = route::route_goal(lengths[1], GenerateParams::default().detail);
+    // "3217 (3242)", "5790 (51)", "5840 (730)": a length and its goal, or a length and its ms.
+    let pair = |cell: &str| -> Vec<f64> {
+        cell.split(|c: char| c == '(' || c == ')' || c.is_whitespace())
+            .filter_map(|s| s.parse().ok())
+            .collect()
+    };
+    let (route, estimate, tour) = (pair(cells[5]), pair(cells[7]), pair(cells[8]));
+    // The goal is set by the estimate of TSP art, and the route comes within 2 % of it.
+    let goal = route::route_goal(estimate[0], GenerateParams::default().detail);
+    assert!((route[1] - goal).abs() <= 1.0, "{row}: goal {goal:.0}");
     assert!(
-        (lengths[0] - goal).abs() <= 0.02 * goal,
+        (route[0] - goal).abs() <= 0.02 * goal,
         "{row}: goal {goal:.0}"
     );
-    // Three timings (trace, TSP art, choose and route), each a number of milliseconds.
+    // The estimate stands for the tour the grader runs: within 10 % of it, and its ratio
+    // printed is the two lengths'.
+    let ratio: f64 = cells[9].parse().unwrap();
+    assert!((ratio - estimate[0] / tour[0]).abs() < 0.002, "{row}");
+    assert!((0.9..1.1).contains(&ratio), "{row}");
+    // Every timing a number of milliseconds: the target, trace, estimate, tour, route.
+    let times = [cells[2], cells[6], cells[10]];
     assert!(
-        cells[5..8].iter().all(|t| t.parse::<f64>().is_ok()),
+        times.iter().all(|t| t.parse::<f64>().is_ok()) && estimate.len() == 2 && tour.len() == 2,
         "{row}"
+    );
+    assert!(
+        text.contains("length goal: estimate / TSP-art tour"),
+        "{text}"
     );
     assert!(text.contains("choose and route: median"), "{text}");
 }

@@ -196,6 +196,17 @@ async fn send_confirmed(c: &Client, button: &str) -> String {
 }
 
 /// A letter drawn in the page (30 steps).
+/// Chooses `path` (a fixture) in the page's image input, as a user picking the file does.
+async fn choose_image(c: &Client, path: &str) {
+    let path = std::fs::canonicalize(path).unwrap();
+    c.find(Locator::Id("image"))
+        .await
+        .unwrap()
+        .send_keys(path.to_str().unwrap())
+        .await
+        .unwrap();
+}
+
 async fn draw_letter(c: &Client, letter: &str) {
     let before = js(c, "document.body.dataset.drawing || ''").await;
     c.execute("document.getElementById('image').value = '';", vec![])
@@ -227,14 +238,9 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
     .await;
 
     // Load the horse and draw: the result is the drawing's real curve, over its image.
-    let horse = std::fs::canonicalize("fixtures/horse.png").unwrap();
-    c.find(Locator::Id("image"))
-        .await
-        .unwrap()
-        .send_keys(horse.to_str().unwrap())
-        .await
-        .unwrap();
-    set(&c, "steps", "60").await;
+    choose_image(&c, "fixtures/horse.png").await;
+    // Long enough (about 2 s here) that the page shows its steps before it ends.
+    set(&c, "steps", "400").await;
     click(&c, "draw").await;
     // A reload during the draw comes back to it: the page follows the same job to its end.
     until(
@@ -656,5 +662,104 @@ async fn beyond_loopback_the_page_needs_its_token() {
         .await
         .unwrap();
     assert_eq!(status, json!(200));
+    c.close().await.unwrap();
+}
+
+/// A box dragged on the chosen image with the mouse is the subject's box: the drawing made
+/// records it (`--subject-box` in its parameters) and lies inside it; Clear takes it away.
+#[tokio::test]
+async fn a_box_dragged_on_the_image_bounds_the_subject() {
+    use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
+    let studio = Studio::start();
+    let (_driver, c) = browser().await;
+    c.goto(&format!("{}/", studio.url)).await.unwrap();
+    choose_image(&c, "fixtures/horse.png").await;
+    until(
+        &c,
+        "document.getElementById('box-img').naturalWidth > 0 && !document.getElementById('box-pick').hidden",
+        "the chosen image to drag on",
+        10,
+    )
+    .await;
+    // From the image's top left quarter to just past its centre: the horse's front half.
+    let img = c.find(Locator::Id("box-img")).await.unwrap();
+    let (_, _, w, h) = img.rectangle().await.unwrap();
+    let drag = |from: (f64, f64), to: (f64, f64)| {
+        MouseActions::new("mouse".into())
+            .then(PointerAction::MoveToElement {
+                element: img.clone(),
+                duration: None,
+                x: from.0,
+                y: from.1,
+            })
+            .then(PointerAction::Down {
+                button: MOUSE_BUTTON_LEFT,
+            })
+            .then(PointerAction::MoveBy {
+                duration: Some(Duration::from_millis(150)),
+                x: to.0 - from.0,
+                y: to.1 - from.1,
+            })
+            .then(PointerAction::Up {
+                button: MOUSE_BUTTON_LEFT,
+            })
+    };
+    c.perform_actions(drag((-0.45 * w, -0.45 * h), (0.05 * w, 0.45 * h)))
+        .await
+        .unwrap();
+    let shown = text(&c, "box-text").await;
+    let numbers: Vec<u32> = shown
+        .trim_start_matches("box ")
+        .trim_end_matches(" px")
+        .split(',')
+        .map(|n| n.parse().unwrap())
+        .collect();
+    let natural = js(&c, "[document.getElementById('box-img').naturalWidth, document.getElementById('box-img').naturalHeight]").await;
+    let (nw, nh) = (natural[0].as_f64().unwrap(), natural[1].as_f64().unwrap());
+    assert_eq!(numbers.len(), 4, "{shown}");
+    assert!(
+        (f64::from(numbers[0]) - 0.05 * nw).abs() < 0.02 * nw
+            && (f64::from(numbers[2]) - 0.5 * nw).abs() < 0.02 * nw
+            && (f64::from(numbers[3]) - 0.9 * nh).abs() < 0.02 * nh,
+        "the box in the image's own pixels ({nw} × {nh}): {shown}"
+    );
+    // Clear, then drag again: the box is the new one.
+    click(&c, "box-clear").await;
+    assert_eq!(text(&c, "box-text").await, "");
+    assert_eq!(
+        js(&c, "document.getElementById('box-rect').hidden").await,
+        json!(true)
+    );
+    c.perform_actions(drag((-0.45 * w, -0.45 * h), (0.05 * w, 0.45 * h)))
+        .await
+        .unwrap();
+    assert_eq!(text(&c, "box-text").await, shown);
+    panel(&c, "draw-panel", "subject-box").await;
+
+    set(&c, "steps", "40").await;
+    click(&c, "draw").await;
+    until(&c, "document.body.dataset.drawing", "the boxed drawing", 60).await;
+    let id = js(&c, "document.body.dataset.drawing").await;
+    let (status, body) = studio.get(&format!("/api/drawings/{}", id.as_str().unwrap()));
+    assert_eq!(status, 200, "{body}");
+    let drawing: serde_json::Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(
+        drawing["provenance"]["parameters"]["subject_box"],
+        json!(numbers),
+        "the drawing records the box"
+    );
+    // The line lies in the box: in source pixels it stays left of the box's right side (with
+    // the curve's slack), where the whole horse reaches past it.
+    let curve = sld::drawing::Drawing::from_json(&body, std::path::Path::new("boxed")).unwrap();
+    let right = f64::from(numbers[0] + numbers[2]);
+    let most = curve
+        .source_samples(2000)
+        .iter()
+        .map(|p| p.x)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        most < right + 0.03 * nw,
+        "the line reaches x {most:.0}, the box ends at {right}"
+    );
     c.close().await.unwrap();
 }

@@ -35,9 +35,10 @@ pub enum Bench {
         #[arg(required = true)]
         images: Vec<PathBuf>,
     },
-    /// The route initialization's parts, timed apart on each image at the default detail:
-    /// tracing the edge fragments, the TSP-art tour that sets the route's length, and choosing
-    /// the fragments and routing the line through them (`route::choose_and_plan`).
+    /// The route initialization's parts, timed apart on each image at the default detail: the
+    /// target (subject and edges), tracing the edge fragments, the TSP-art estimate that sets
+    /// the route's length goal against the real TSP-art tour the grader runs, and choosing the
+    /// fragments and routing the line through them (`route::choose_and_plan`).
     Route {
         #[arg(required = true)]
         images: Vec<PathBuf>,
@@ -251,9 +252,12 @@ fn sort_for_median(values: &mut [f64]) -> f64 {
 fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
     use image::imageops::crop_imm;
     use sld::generate::grade::{grading_subject, mask_iou};
-    use sld::generate::subject::{SubjectChoice, alpha_mask, subject_mask};
-    println!("| image | method | time (s) | IoU | flipped | 70 % size | middle 90 % |");
-    println!("|---|---|---|---|---|---|---|");
+    use sld::generate::subject::{SubjectChoice, SubjectMethod, alpha_mask, subject_mask};
+    println!(
+        "| image | method | time (s) | of which the model (s) | IoU | flipped | 70 % size | \
+         middle 90 % |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
     let mut ious = Vec::new();
     for path in images {
         let (image, truth) = grading_subject(path)?;
@@ -270,6 +274,15 @@ fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
         let started = Instant::now();
         let (mask, method, _) = segment(&image)?;
         let secs = started.elapsed().as_secs_f64();
+        // The model's share, timed on its own (the same passes the subject made).
+        let model = if method == SubjectMethod::Saliency {
+            let started = Instant::now();
+            sld::generate::saliency::saliency(&image)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            format!("{:.2}", started.elapsed().as_secs_f64())
+        } else {
+            "–".to_string()
+        };
         let plain = mask_iou(&mask, &truth);
         let changed = |v: Variant| iou(&v.apply(&image), &v.apply(&truth));
         let (flipped, smaller) = (changed(Variant::Mirrored)?, changed(Variant::Smaller)?);
@@ -280,7 +293,8 @@ fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
             &crop_imm(&truth, x, y, cw, ch).to_image(),
         )?;
         println!(
-            "| {} | {} | {secs:.2} | {plain:.2} | {flipped:.2} | {smaller:.2} | {cropped:.2} |",
+            "| {} | {} | {secs:.2} | {model} | {plain:.2} | {flipped:.2} | {smaller:.2} | \
+             {cropped:.2} |",
             path.file_name().unwrap_or_default().to_string_lossy(),
             method.name(),
         );
@@ -292,9 +306,10 @@ fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
     );
     let good = ious.iter().filter(|&&v| v >= 0.8).count();
     println!(
-        "\nmean IoU {:.2} over {} segmentations; {good} at 0.8 or more",
+        "\nmean IoU {:.2} over {} segmentations, lowest {:.2}; {good} at 0.8 or more",
         ious.iter().sum::<f64>() / ious.len() as f64,
-        ious.len()
+        ious.len(),
+        ious.iter().copied().fold(f64::INFINITY, f64::min),
     );
     Ok(())
 }
@@ -528,37 +543,53 @@ fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
     use generate::{edge_graph, route};
     let params = GenerateParams::default();
     println!(
-        "| image | fragments | chosen | route length (TSP art) px | trace (ms) | TSP art (ms) | \
-         choose and route (ms) |"
+        "| image | subject and lines (ms) | fragments | chosen | route length (goal) px | trace \
+         (ms) | TSP art: estimate px (ms) | TSP art: tour px (ms) | estimate / tour | choose and \
+         route (ms) |"
     );
-    println!("|---|---|---|---|---|---|---|");
-    let mut times = Vec::new();
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let (mut times, mut ratios) = (Vec::new(), Vec::new());
     for image in images {
+        let started = Instant::now();
         let (target, name, _) =
             generate::load_target(&Source::Image(image.clone()), &params.subject)?;
+        let load_ms = started.elapsed().as_secs_f64() * 1e3;
         let started = Instant::now();
         let fragments = edge_graph::trace(&target);
         let trace_ms = started.elapsed().as_secs_f64() * 1e3;
         let started = Instant::now();
+        let goal = route::tsp_art_estimate(&target);
+        let goal_ms = started.elapsed().as_secs_f64() * 1e3;
+        let started = Instant::now();
         let tsp_art = route::tsp_art_length(&target);
         let tsp_ms = started.elapsed().as_secs_f64() * 1e3;
+        let ratio = goal / tsp_art;
+        ratios.push(ratio);
         let started = Instant::now();
         let (chosen, line) = route::choose_and_plan(
             &target,
             &fragments,
-            tsp_art,
+            goal,
             params.detail,
             route::RouteEnds::Free,
         );
         let route_ms = started.elapsed().as_secs_f64() * 1e3;
         times.push(route_ms);
         println!(
-            "| {name} | {} | {} | {:.0} ({tsp_art:.0}) | {trace_ms:.1} | {tsp_ms:.0} | {route_ms:.1} |",
+            "| {name} | {load_ms:.0} | {} | {} | {:.0} ({:.0}) | {trace_ms:.1} | {goal:.0} \
+             ({goal_ms:.0}) | {tsp_art:.0} ({tsp_ms:.0}) | {ratio:.3} | {route_ms:.1} |",
             fragments.len(),
             chosen.len(),
             sld::curve::polyline_length(&line),
+            route::route_goal(goal, params.detail),
         );
     }
+    sort_for_median(&mut ratios);
+    println!(
+        "\nlength goal: estimate / TSP-art tour {:.3} … {:.3}",
+        ratios.first().copied().unwrap_or(0.0),
+        ratios.last().copied().unwrap_or(0.0)
+    );
     let median = sort_for_median(&mut times);
     println!(
         "\nchoose and route: median {median:.1} ms, at most {:.1} ms",

@@ -12,7 +12,7 @@ use sld::drawing::Drawing;
 use sld::drawing::made_for::{MadeFor, tightest};
 use sld::drawing::preview::{self, PreviewOptions};
 use sld::drawing::svg::{self, SvgOptions};
-use sld::generate::subject::SubjectChoice;
+use sld::generate::subject::{Region, SubjectChoice};
 use sld::generate::{self, Ends, Event, GenerateParams, GuidanceKind, Init, Source, Stage};
 use sld::machine::radius::{Stitch, min_radius_mm};
 use sld::machine::{Kind, Profile};
@@ -27,14 +27,38 @@ enum InitArg {
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum SubjectArg {
-    /// The alpha channel, else a flat border's threshold, else the colour model (default).
+    /// The alpha channel, else a flat border's threshold, else the salient-object model
+    /// refined by the colour model (default).
     Auto,
     /// The alpha channel.
     Alpha,
     /// A threshold on the distance to the border's colour.
     Border,
-    /// The photo segmentation (colour model).
+    /// GrabCut's colour model alone.
     Photo,
+    /// The salient-object model (u2netp) refined by the colour model.
+    Saliency,
+}
+
+/// `--subject-box X,Y,W,H`: four whole numbers of source pixels.
+fn subject_box(text: &str) -> Result<Region, String> {
+    let v: Vec<u32> = text
+        .split(',')
+        .map(|s| s.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("{text:?}: expected X,Y,W,H in whole pixels (0 or more)"))?;
+    let [x, y, width, height] = v[..] else {
+        return Err(format!(
+            "{text:?}: expected four numbers X,Y,W,H, got {}",
+            v.len()
+        ));
+    };
+    Ok(Region {
+        x,
+        y,
+        width,
+        height,
+    })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
@@ -148,6 +172,10 @@ pub struct Args {
     /// A mask you made (white = subject, the image's size) instead of finding the subject.
     #[arg(long, conflicts_with = "text")]
     mask: Option<PathBuf>,
+    /// Where the subject is, in source pixels: the subject is the salient object inside this
+    /// box (in a photo), or what --subject finds inside it.
+    #[arg(long, value_name = "X,Y,W,H", value_parser = subject_box, conflicts_with = "text")]
+    subject_box: Option<Region>,
     /// Weight of the bending energy ∫κ² ds (0 turns it off).
     #[arg(long)]
     bending: Option<f64>,
@@ -416,12 +444,20 @@ fn params(args: &Args) -> anyhow::Result<(Source, GenerateParams)> {
         Init::Route => generate::ROUTE_STEPS,
         Init::Tour => generate::TOUR_STEPS,
     };
-    params.subject = match (&args.mask, args.subject) {
+    let choice = match (&args.mask, args.subject) {
         (Some(path), _) => SubjectChoice::Mask(path.clone()),
         (None, SubjectArg::Auto) => SubjectChoice::Auto,
         (None, SubjectArg::Alpha) => SubjectChoice::Alpha,
         (None, SubjectArg::Border) => SubjectChoice::Border,
         (None, SubjectArg::Photo) => SubjectChoice::Photo,
+        (None, SubjectArg::Saliency) => SubjectChoice::Saliency,
+    };
+    params.subject = match args.subject_box {
+        Some(region) => SubjectChoice::Within {
+            region,
+            inner: Box::new(choice),
+        },
+        None => choice,
     };
     if let Some(p) = args.points {
         params.points = p;

@@ -23,6 +23,7 @@ pub mod quality;
 pub mod raster;
 pub mod rng;
 pub mod route;
+pub mod saliency;
 #[cfg(feature = "sds")]
 pub mod sds;
 pub mod stipple;
@@ -344,7 +345,7 @@ pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs,
             }
         }
     };
-    let tsp_art = route::tsp_art_length(target);
+    let tsp_art = route::tsp_art_estimate(target);
     let (chosen, line) = route::choose_and_plan(target, &fragments, tsp_art, detail, route_ends);
     if chosen.is_empty() {
         return Err(GenerateError::Parameter(
@@ -580,6 +581,15 @@ fn parameter_record(p: &GenerateParams, target: &Target) -> BTreeMap<String, ser
         ("coverage", json!(p.coverage)),
         ("interior_weight", json!(p.interior_weight)),
         ("subject", json!(target.method.name())),
+        (
+            "subject_box",
+            match &p.subject {
+                SubjectChoice::Within { region, .. } => {
+                    json!([region.x, region.y, region.width, region.height])
+                }
+                _ => serde_json::Value::Null,
+            },
+        ),
         ("steps", json!(o.steps)),
         ("bending", json!(o.bending)),
         ("samples", json!(o.samples)),

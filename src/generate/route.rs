@@ -145,9 +145,8 @@ const PHOTO_MIN_SALIENCE: f64 = 12.0;
 /// The length (canvas px) the route — fragments and bridges — should have at `detail`. A
 /// sparse line is about half as long as TSP art of the same subject (Kaplan & Bosch: 1,000
 /// stipples spread by darkness `(1 − gray)²`, relaxed by 30 Lloyd steps, one tour), so the goal
-/// is that tour's length times `detail` times [`ROUTE_SHARE`], and unlimited at 1. Estimating
-/// the tour from the inked area instead (Beardwood–Halton–Hammersley) was 15–30 % off on line
-/// art and thin legs, where a tour runs out and back.
+/// is that tour's length ([`tsp_art_estimate`] in a run) times `detail` times [`ROUTE_SHARE`],
+/// and unlimited at 1.
 pub fn route_goal(tsp_art: f64, detail: f64) -> f64 {
     if detail >= 1.0 {
         return f64::INFINITY;
@@ -160,7 +159,8 @@ pub fn route_goal(tsp_art: f64, detail: f64) -> f64 {
 /// edges instead of being pulled straight), so a route of 0.56 TSP art at the default detail
 /// ends at 0.47–0.50 of it, just under the half a sparse line may take. At 1.06 the bicycle's
 /// recall stayed at 8.9 px and the zebra's at 10.3; at 1.11 the hand ends under its length
-/// at every seed but the zebra misses recall (8.5 px).
+/// at every seed but the zebra misses recall (8.5 px). (Tuned on the exact tour; on the
+/// estimate, see [`TOUR_PER_NEIGHBOUR`].)
 pub const ROUTE_SHARE: f64 = 1.12;
 
 /// Chooses the fragments ([`select`]) and plans the route through them ([`plan`]) so that the
@@ -170,7 +170,7 @@ pub const ROUTE_SHARE: f64 = 1.12;
 /// assumes [`BRIDGE_SHARE`], and each further round re-selects with the bridges the last plan
 /// measured, until the route is within [`GOAL_TOLERANCE`] of the goal or the choice stops
 /// changing. The outline is always drawn, whatever its length. `tsp_art` is the subject's
-/// [`tsp_art_length`], which sets the goal (computed apart: it takes longer than the rest).
+/// TSP-art length ([`tsp_art_estimate`] or [`tsp_art_length`]), which sets the goal.
 pub fn choose_and_plan(
     target: &Target,
     fragments: &[Fragment],
@@ -209,19 +209,73 @@ const REPLAN_ROUNDS: usize = 3;
 /// Length (canvas px) of a TSP-art tour of the subject, with its own fixed seed so that it
 /// does not depend on `--seed`. It stipples the subject grown by [`TSP_ART_GROWTH`] px, as
 /// the TSP art does (`grade::Grader::tsp_art`, 6 px in its frame): on the subject
-/// alone the tour came 1–6 % shorter than that one (the spider 6 %), 0–1 % grown.
+/// alone the tour came 1–6 % shorter than that one (the spider 6 %), 0–1 % grown. The bench
+/// runs it; the generator's goal is [`tsp_art_estimate`].
 pub fn tsp_art_length(target: &Target) -> f64 {
+    let points = tsp_art_points(target, TSP_ART_ITERATIONS);
+    let path = super::tour::open_path(&points);
+    super::tour::path_length(&points, &path)
+}
+
+/// [`tsp_art_length`] without its tour (0.6–0.8 s of 1,000 points) and most of its
+/// relaxation: the same stipples after [`ESTIMATE_ITERATIONS`] Lloyd steps, and the sum of
+/// each one's distance to its nearest neighbour times [`TOUR_PER_NEIGHBOUR`] — a good tour
+/// leaves most points towards a near neighbour, on a subject of areas and on line art alike,
+/// where the Beardwood–Halton–Hammersley law `β √(N A)` (tried first) assumes points spread
+/// over an area and came 33 % short on the old car's lines. Measured by `sld bench route` on
+/// the 22 fixtures (BENCHMARKS.md): within −8 % … +4 % of the tour, in 0.02–0.09 s.
+pub fn tsp_art_estimate(target: &Target) -> f64 {
+    let points = tsp_art_points(target, ESTIMATE_ITERATIONS);
+    let nearest: f64 = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            points
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, q)| p.distance(*q))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .filter(|d| d.is_finite())
+        .sum();
+    TOUR_PER_NEIGHBOUR * nearest
+}
+
+/// TSP art's stipples after `iterations` Lloyd steps, from its own seed.
+fn tsp_art_points(target: &Target, iterations: usize) -> Vec<DVec2> {
     let n = target.canvas.width as usize;
-    let grown = dilate(&target.mask, n, TSP_ART_GROWTH);
-    let density: Vec<f64> = grown
+    let mut rng = super::rng::Rng::new(TSP_ART_SEED);
+    super::stipple::stipple(
+        &tsp_art_density(target),
+        n,
+        n,
+        TSP_ART_POINTS,
+        iterations,
+        &mut rng,
+    )
+}
+
+/// TSP art's stipples and their Lloyd steps.
+const TSP_ART_POINTS: usize = 1000;
+const TSP_ART_ITERATIONS: usize = 30;
+/// The estimate's Lloyd steps: 5 and 10 were tried, with the same spread of tour to
+/// neighbour sum (1.11–1.26, 1.08–1.23).
+const ESTIMATE_ITERATIONS: usize = 5;
+/// Tour length over the stipples' nearest-neighbour sum: 1.14 is the median on the 22
+/// fixtures, but with it the bicycle and the hand missed recall and the oldcar precision
+/// (their goals 2–4 % short); at 1.18 the hand and the oldcar went over their length. At 1.16
+/// all three pass, and the cake ends 1 % over its length and the zebra 0.5 px over recall.
+const TOUR_PER_NEIGHBOUR: f64 = 1.16;
+
+/// TSP art's stippling density: the subject grown by [`TSP_ART_GROWTH`], darker denser.
+fn tsp_art_density(target: &Target) -> Vec<f64> {
+    let n = target.canvas.width as usize;
+    dilate(&target.mask, n, TSP_ART_GROWTH)
         .iter()
         .zip(&target.gray.data)
         .map(|(&m, &g)| if m { (1.0 - g).powi(2) } else { 0.0 })
-        .collect();
-    let mut rng = super::rng::Rng::new(TSP_ART_SEED);
-    let points = super::stipple::stipple(&density, n, n, 1000, 30, &mut rng);
-    let path = super::tour::open_path(&points);
-    super::tour::path_length(&points, &path)
+        .collect()
 }
 
 /// The growth of the subject that TSP art stipples, canvas px (the grader's 6 frame px at the

@@ -2,8 +2,11 @@
 //!
 //! In order of preference: the alpha channel; a threshold (Otsu's) on each pixel's colour
 //! distance to the border's colour, when the border is one flat colour (clip art, scans,
-//! silhouettes); or, for photos whose border is not one colour, GrabCut ([`super::grabcut`]).
-//! Then the parts of the subject, holes filled, and the user's own `--mask`.
+//! silhouettes); or, for photos whose border is not one colour, the salient-object model
+//! ([`super::saliency`]) refined by GrabCut's colour model ([`super::grabcut`]). Then the parts
+//! of the subject, holes filled. The user may give a mask (`--mask`), force a method
+//! (`--subject`), or point at the subject with a box (`--subject-box`): in a photo the subject
+//! is then the salient object inside the box, in clip art what the method finds inside it.
 
 use std::path::{Path, PathBuf};
 
@@ -13,6 +16,7 @@ use imageproc::contrast::{ThresholdType, threshold};
 
 use super::grabcut;
 use super::imageops::{components, from_gray};
+use super::saliency;
 
 /// How the subject was separated from its background.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,6 +26,50 @@ pub enum SubjectMethod {
     ColourModel,
     /// The user's `--mask`.
     UserMask,
+    /// The salient-object model, refined by the colour model.
+    Saliency,
+}
+
+/// A rectangle of the source image, pixels: where the user says the subject is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Region {
+    pub x: u32,
+    pub y: u32,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Region {
+    /// Refuses a box of no size or one that does not lie inside a `w × h` image.
+    pub fn check(&self, w: u32, h: u32) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 {
+            return Err(format!(
+                "--subject-box {}: the box has no size (width and height must be at least 1 px)",
+                self.describe()
+            ));
+        }
+        let (right, bottom) = (
+            u64::from(self.x) + u64::from(self.width),
+            u64::from(self.y) + u64::from(self.height),
+        );
+        if right > u64::from(w) || bottom > u64::from(h) {
+            return Err(format!(
+                "--subject-box {}: the box reaches x {right}, y {bottom}, outside the \
+                 {w} × {h} px image",
+                self.describe()
+            ));
+        }
+        Ok(())
+    }
+
+    /// `X,Y,W,H`, as the option takes it.
+    pub fn describe(&self) -> String {
+        format!("{},{},{},{}", self.x, self.y, self.width, self.height)
+    }
+
+    fn contains(&self, x: u32, y: u32) -> bool {
+        (self.x..self.x + self.width).contains(&x) && (self.y..self.y + self.height).contains(&y)
+    }
 }
 
 impl SubjectMethod {
@@ -31,6 +79,7 @@ impl SubjectMethod {
             SubjectMethod::BorderThreshold => "border-threshold",
             SubjectMethod::ColourModel => "colour-model",
             SubjectMethod::UserMask => "mask",
+            SubjectMethod::Saliency => "saliency",
         }
     }
 }
@@ -75,10 +124,70 @@ pub enum SubjectChoice {
     Auto,
     Alpha,
     Border,
+    /// GrabCut's colour model alone (what photos had before the saliency model).
     Photo,
+    /// The salient-object model, refined by the colour model.
+    Saliency,
     /// A user-made mask: white (≥ 128) is the subject, the image's size.
     Mask(PathBuf),
+    /// What `inner` finds inside `region` (`--subject-box`).
+    Within {
+        region: Region,
+        inner: Box<SubjectChoice>,
+    },
 }
+
+/// A photo's subject by the salient-object model: the map ([`saliency::saliency`]) as
+/// GrabCut's start and prior ([`grabcut::saliency_refined`]), then [`confident_parts`].
+/// Measured on the fixture photos in four variants each (BENCHMARKS.md): the map thresholded
+/// at 0.5 has a mean IoU of 0.83 with the checked masks, refined 0.87, with the parts kept
+/// 0.88 — the colour model moves the boundary onto the fur, hair and edges the map blurs, and
+/// the map keeps it out of a background of the subject's colours; where the two disagree most
+/// (the eagle's perch, which neither finds), the map wins on the pixels it is sure of (under
+/// 0.02 or over 0.98).
+pub fn salient_subject(image: &RgbaImage) -> Result<GrayImage, String> {
+    let map = saliency::saliency(image)?;
+    let (w, h) = image.dimensions();
+    let size = grabcut::working_size(w, h, 200);
+    let small =
+        image::imageops::resize(&map, size.0, size.1, image::imageops::FilterType::Triangle);
+    let mask = grabcut::saliency_refined(image, small.as_raw(), size).ok_or_else(no_subject)?;
+    Ok(confident_parts(&mask, &map))
+}
+
+/// The parts of `mask` (8-connected) that are the subject: a part under half the largest's
+/// area in which the map nowhere reaches [`PART_PEAK`] is something the model half-noticed
+/// beside the subject (the bright A-frame behind the eagle: a third of the bird's area, peak
+/// 0.90–0.92), not a part of it. Parts of like size stay whatever their peak (the parrots, one
+/// of which peaks at 0.63 in a close crop).
+fn confident_parts(mask: &GrayImage, map: &saliency::SaliencyMap) -> GrayImage {
+    let w = mask.width() as usize;
+    let (labels, sizes) = components(&from_gray(mask), w);
+    let largest = sizes.values().copied().max().unwrap_or(0);
+    let mut peaks: std::collections::HashMap<u32, f32> = Default::default();
+    for (&l, &v) in labels.iter().zip(map.as_raw()) {
+        if l > 0 {
+            let e = peaks.entry(l).or_default();
+            *e = e.max(v);
+        }
+    }
+    let kept = |l: u32| l > 0 && (peaks[&l] >= PART_PEAK || 2 * sizes[&l] >= largest);
+    GrayImage::from_fn(mask.width(), mask.height(), |x, y| {
+        Luma([if kept(labels[y as usize * w + x as usize]) {
+            255
+        } else {
+            0
+        }])
+    })
+}
+
+/// Why a photo has no subject: what was found has no colour step round it.
+fn no_subject() -> String {
+    "nothing stands out from its surroundings (only smooth shading or texture)".to_string()
+}
+
+/// The saliency a small part must reach somewhere to be kept.
+const PART_PEAK: f32 = 0.95;
 
 /// The subject mask at source resolution (255 = subject) as `choice` asks, and whether the
 /// image is a photo (no alpha and no flat border: its edges are drawn as a sketch would), or
@@ -106,11 +215,7 @@ pub fn subject_mask(
         let t = imageproc::contrast::otsu_level(&distance).max(2);
         Ok(threshold(&distance, t, ThresholdType::Binary))
     };
-    let colour_model = || {
-        grabcut::colour_model_mask(image).ok_or_else(|| {
-            "nothing stands out from its surroundings (only smooth shading or texture)".to_string()
-        })
-    };
+    let colour_model = || grabcut::colour_model_mask(image).ok_or_else(no_subject);
     match choice {
         SubjectChoice::Auto => {
             if let Some(mask) = alpha {
@@ -118,8 +223,39 @@ pub fn subject_mask(
             } else if !photo {
                 Ok((border_threshold()?, SubjectMethod::BorderThreshold, false))
             } else {
-                Ok((colour_model()?, SubjectMethod::ColourModel, true))
+                Ok((salient_subject(image)?, SubjectMethod::Saliency, true))
             }
+        }
+        SubjectChoice::Saliency => Ok((salient_subject(image)?, SubjectMethod::Saliency, photo)),
+        SubjectChoice::Within { region, inner } => {
+            region.check(w, h)?;
+            if **inner == SubjectChoice::Auto && photo {
+                // GrabCut's own use of a rectangle: the subject is in it, the rest is not.
+                let crop = image::imageops::crop_imm(
+                    image,
+                    region.x,
+                    region.y,
+                    region.width,
+                    region.height,
+                )
+                .to_image();
+                let found = salient_subject(&crop)?;
+                let mask = GrayImage::from_fn(w, h, |x, y| {
+                    if region.contains(x, y) {
+                        *found.get_pixel(x - region.x, y - region.y)
+                    } else {
+                        Luma([0])
+                    }
+                });
+                return Ok((mask, SubjectMethod::Saliency, true));
+            }
+            let (mut mask, method, photo) = subject_mask(image, inner)?;
+            for (x, y, p) in mask.enumerate_pixels_mut() {
+                if !region.contains(x, y) {
+                    p.0[0] = 0;
+                }
+            }
+            Ok((mask, method, photo))
         }
         SubjectChoice::Alpha => alpha
             .map(|m| (m, SubjectMethod::Alpha, false))

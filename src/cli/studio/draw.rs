@@ -24,10 +24,11 @@ use tokio_stream::wrappers::WatchStream;
 use super::{Failure, Shared, sse_event};
 
 /// Knobs of `sld generate` the page may set, by their command-line names.
-const KNOBS: [&str; 18] = [
+const KNOBS: [&str; 19] = [
     "init",
     "detail",
     "subject",
+    "subject-box",
     "bending",
     "seed",
     "points",
