@@ -79,11 +79,29 @@ fn g_group(g: u16) -> Option<(u8, bool)> {
         930 | 940 => (5, false),
         200 | 210 => (6, false),
         400 => (7, false),
-        430 | 431 | 490 => (8, g == 431),
-        540..=590 => (12, false),
+        // G49.x: the firmware clears the fraction of any G49 (it reads as G49).
+        430 | 431 | 490..=499 => (8, g == 431),
+        540 | 550 | 560 | 570 | 580 | 590 => (12, false),
         610 => (13, false),
         _ => return None,
     })
+}
+
+/// The code GRBL gives a G code (in tenths) that [`g_group`] does not know: error:23 (a
+/// command value that is not an integer) where `gc_execute_line` takes the whole part as a
+/// command it knows and then finds the fraction left over — G59.1 reads as G59 with ".1" to
+/// spare, so G59.1–G59.3 are 23, as are G1.5 or G54.1 — and error:20 (unsupported) for the
+/// rest: unknown whole parts, and the commands that judge their own fraction (G28, G30, G38,
+/// G43, G61, G90, G91, G92).
+fn unsupported_g_code(g: u16) -> u8 {
+    const WHOLE_ONLY: [u16; 22] = [
+        0, 1, 2, 3, 4, 10, 17, 18, 19, 20, 21, 40, 53, 54, 55, 56, 57, 58, 59, 80, 93, 94,
+    ];
+    if !g.is_multiple_of(10) && WHOLE_ONLY.contains(&(g / 10)) {
+        23
+    } else {
+        20
+    }
 }
 
 /// Modal group of an M code in GRBL's default build (no M7, no M56). `None`: unsupported.
@@ -346,11 +364,19 @@ impl MachineState {
         let mut groups = [false; 16];
         let mut axis_command = None;
         for g in b.g.iter() {
-            let (group, axis) = g_group(g).ok_or_else(|| {
-                Self::err(
-                    20,
+            let (group, axis) = g_group(g).ok_or_else(|| match unsupported_g_code(g) {
+                23 => Self::err(
+                    23,
+                    format!(
+                        "G{}: G{} takes no fraction (GRBL reads a G code's whole part)",
+                        f64::from(g) / 10.0,
+                        g / 10
+                    ),
+                ),
+                code => Self::err(
+                    code,
                     format!("G{} is not supported by GRBL", f64::from(g) / 10.0),
-                )
+                ),
             })?;
             if axis {
                 if axis_command.is_some() {
@@ -367,6 +393,13 @@ impl MachineState {
         }
         let mut m_groups = [false; 16];
         for m in b.m.iter() {
+            // GRBL refuses any M code with a fraction before it looks the code up.
+            if !m.is_multiple_of(10) {
+                return Err(Self::err(
+                    23,
+                    format!("M{}: M codes take no fraction", f64::from(m) / 10.0),
+                ));
+            }
             let group = m_group(m).ok_or_else(|| {
                 Self::err(
                     20,
@@ -854,6 +887,39 @@ mod tests {
         assert_eq!(fresh.g92, [0.0; 3]);
         assert_eq!(fresh.system, 0);
         assert_eq!(fresh.position, [-19.0, -8.0, 0.0]);
+    }
+
+    /// Codes with a fraction, judged as `gc_execute_line` (grbl/gcode.c, 1.1h) reads them:
+    /// the whole part first, then what is left of the fraction (derived from the source, not
+    /// from the firmware's answers: fixtures/grbl-verdicts holds none of these lines).
+    #[test]
+    fn a_code_with_a_fraction_gets_the_firmwares_error() {
+        let code = |line: &str| {
+            let mut s = MachineState::new(0.002);
+            let Ok(Line::Block(b)) = parse_line(line) else {
+                panic!("{line}")
+            };
+            s.apply(&b, &mut Vec::new()).err().map(|e| e.code)
+        };
+        for line in [
+            "G59.1",
+            "G59.3",
+            "G54.1",
+            "G1.5 X1 F100",
+            "G17.1",
+            "G4.1 P1",
+            "M3.5",
+        ] {
+            assert_eq!(code(line), Some(23), "{line}");
+        }
+        for line in [
+            "G61.1", "G90.1", "G28.2", "G92.2", "G43.2", "G38.6 Z1", "G60",
+        ] {
+            assert_eq!(code(line), Some(20), "{line}");
+        }
+        for line in ["G59", "G54", "G49.1", "G91.1", "G28.1", "G92.1"] {
+            assert_eq!(code(line), None, "{line}");
+        }
     }
 
     #[test]
