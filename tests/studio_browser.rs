@@ -195,9 +195,8 @@ async fn send_confirmed(c: &Client, button: &str) -> String {
     shown
 }
 
-/// A letter drawn in the page (30 steps).
-/// Chooses `path` (a fixture) in the page's image input, as a user picking the file does.
-async fn choose_image(c: &Client, path: &str) {
+/// Chooses the file at `path` in the page's image input, as a user picking it does.
+async fn choose_image(c: &Client, path: impl AsRef<std::path::Path>) {
     let path = std::fs::canonicalize(path).unwrap();
     c.find(Locator::Id("image"))
         .await
@@ -207,6 +206,7 @@ async fn choose_image(c: &Client, path: &str) {
         .unwrap();
 }
 
+/// A letter drawn in the page (30 steps).
 async fn draw_letter(c: &Client, letter: &str) {
     let before = js(c, "document.body.dataset.drawing || ''").await;
     c.execute("document.getElementById('image').value = '';", vec![])
@@ -609,12 +609,7 @@ async fn the_control_panel_drives_the_machine_and_a_resume_is_only_ever_explicit
         .await
         .as_u64()
         .unwrap();
-    c.find(Locator::Id("image"))
-        .await
-        .unwrap()
-        .send_keys(huge.to_str().unwrap())
-        .await
-        .unwrap();
+    choose_image(&c, &huge).await;
     click(&c, "draw").await;
     until(
         &c,

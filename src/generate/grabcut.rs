@@ -13,6 +13,7 @@ use super::field::Field;
 use super::gmm::Gmm;
 use super::imageops::to_gray;
 use super::mincut::GridCut;
+use super::saliency::SaliencyMap;
 use super::subject::{colour_distance, luminance, rgb};
 
 /// GrabCut at a working size of at most 200 pixels: colour mixtures for the subject and the
@@ -24,19 +25,14 @@ use super::subject::{colour_distance, luminance, rgb};
 /// and the one most like an object ([`objectness`]) wins.
 pub(super) fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
     let (w, h) = image.dimensions();
-    let (sw, sh) = working_size(w, h, 200);
+    let (sw, sh) = working_size(w, h, WORKING_SIDE);
     let small = image::imageops::resize(image, sw, sh, image::imageops::FilterType::Triangle);
     let colours: Vec<[f64; 3]> = small.pixels().map(|p| rgb(p.0)).collect();
     let boundary = BoundaryPrices::new(&colours, sw as usize, sh as usize);
     let band = border_band(sw, sh);
     let label = |seeds: &[bool]| {
-        let mut subject: Vec<bool> = seeds.iter().map(|s| !s).collect();
-        for _ in 0..GRABCUT_ROUNDS {
-            match boundary.cut(&colours, &subject, Some(seeds), None) {
-                Some(next) if next != subject => subject = next,
-                _ => break,
-            }
-        }
+        let start: Vec<bool> = seeds.iter().map(|s| !s).collect();
+        let subject = boundary.settle(&colours, start, Some(seeds), None);
         let contrast = outline_contrast(&small, &subject).unwrap_or(0.0);
         (subject, contrast)
     };
@@ -69,15 +65,11 @@ pub(super) fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
         }
         None => subject,
     };
-    let (fine_size, fine) = thin_parts_restored(image, &subject, (sw, sh));
-    let fine_mask = to_gray(&fine, fine_size.0 as usize);
-    let mask = image::imageops::resize(&fine_mask, w, h, image::imageops::FilterType::Triangle);
-    let mask = threshold(&mask, 127, ThresholdType::Binary);
-    Some(mask)
+    Some(at_source_size(image, &subject, (sw, sh)))
 }
 
 /// A photo's subject from its saliency map (0–1, the image's size): GrabCut at the working
-/// size, started from the map's subject (≥ 0.5), with the map as a prior on every pixel — the
+/// size (the map shrunk to it), started from the map's subject (≥ 0.5), with the map as a prior on every pixel — the
 /// price of calling a pixel background grows with its saliency, that of calling it subject
 /// with its lack of it, [`SALIENCY_WEIGHT`] nats at the extremes — and pixels the map is sure
 /// of (under [`SURE`] or over 1 − [`SURE`]) held. The colour model moves the boundary onto the
@@ -85,19 +77,17 @@ pub(super) fn colour_model_mask(image: &RgbaImage) -> Option<GrayImage> {
 /// background that has the subject's colours. Thin parts are restored at twice the size as for
 /// [`colour_model_mask`]. `None` when nothing stands out: an empty subject, or one whose
 /// outline has under [`MIN_OUTLINE_CONTRAST`] of colour step across it (a gradient).
-pub(super) fn saliency_refined(
-    image: &RgbaImage,
-    saliency: &[f32],
-    (sw, sh): (u32, u32),
-) -> Option<GrayImage> {
+pub(super) fn saliency_refined(image: &RgbaImage, map: &SaliencyMap) -> Option<GrayImage> {
     let (w, h) = image.dimensions();
-    debug_assert_eq!(saliency.len(), (sw * sh) as usize);
+    let (sw, sh) = working_size(w, h, WORKING_SIDE);
+    let saliency = image::imageops::resize(map, sw, sh, image::imageops::FilterType::Triangle);
     let small = image::imageops::resize(image, sw, sh, image::imageops::FilterType::Triangle);
     let colours: Vec<[f64; 3]> = small.pixels().map(|p| rgb(p.0)).collect();
     let boundary = BoundaryPrices::new(&colours, sw as usize, sh as usize);
     let eps: f64 = 1e-3;
     let scale = SALIENCY_WEIGHT / -(eps.ln());
     let prior: Vec<[f64; 2]> = saliency
+        .as_raw()
         .iter()
         .map(|&s| {
             let s = f64::from(s).clamp(eps, 1.0 - eps);
@@ -109,13 +99,8 @@ pub(super) fn saliency_refined(
             }
         })
         .collect();
-    let mut subject: Vec<bool> = saliency.iter().map(|&s| s >= 0.5).collect();
-    for _ in 0..GRABCUT_ROUNDS {
-        match boundary.cut(&colours, &subject, None, Some(&prior)) {
-            Some(next) if next != subject => subject = next,
-            _ => break,
-        }
-    }
+    let start: Vec<bool> = saliency.as_raw().iter().map(|&s| s >= 0.5).collect();
+    let subject = boundary.settle(&colours, start, None, Some(&prior));
     // The model finds "an object" even in a gradient; its outline there has no colour step.
     // A subject whose outline lies only along the frame has nothing to judge, and stands.
     if !subject.iter().any(|&s| s)
@@ -123,11 +108,21 @@ pub(super) fn saliency_refined(
     {
         return None;
     }
-    let (fine_size, fine) = thin_parts_restored(image, &subject, (sw, sh));
+    Some(at_source_size(image, &subject, (sw, sh)))
+}
+
+/// The working size's subject as a mask at the image's size, its thin parts restored first
+/// ([`thin_parts_restored`]).
+fn at_source_size(image: &RgbaImage, subject: &[bool], size: (u32, u32)) -> GrayImage {
+    let (w, h) = image.dimensions();
+    let (fine_size, fine) = thin_parts_restored(image, subject, size);
     let fine_mask = to_gray(&fine, fine_size.0 as usize);
     let mask = image::imageops::resize(&fine_mask, w, h, image::imageops::FilterType::Triangle);
-    Some(threshold(&mask, 127, ThresholdType::Binary))
+    threshold(&mask, 127, ThresholdType::Binary)
 }
+
+/// The working size's longer side, px: GrabCut's colour models and cuts run there.
+const WORKING_SIDE: u32 = 200;
 
 /// The saliency prior's weight: nats at a map value of 0.001 or 0.999 (2, 4, 8 and 16 were
 /// tried on the fixture photos: mean IoU 0.832, 0.834, 0.830, 0.825).
@@ -181,7 +176,7 @@ fn thin_parts_restored(
 }
 
 /// `w × h` shrunk (never grown) to at most `long_side` px on its longer side, at least 8 px.
-pub(super) fn working_size(w: u32, h: u32, long_side: u32) -> (u32, u32) {
+fn working_size(w: u32, h: u32, long_side: u32) -> (u32, u32) {
     let shrink = (w.max(h) as f64 / long_side as f64).max(1.0);
     (
         ((w as f64 / shrink) as u32).max(8),
@@ -292,6 +287,25 @@ impl BoundaryPrices {
             right: right.iter().map(price).collect(),
             down: down.iter().map(price).collect(),
         }
+    }
+
+    /// GrabCut from `start`: [`Self::cut`] again and again until the labelling settles or
+    /// [`GRABCUT_ROUNDS`] are spent (or a side empties: the last labelling stands).
+    fn settle(
+        &self,
+        colours: &[[f64; 3]],
+        start: Vec<bool>,
+        fixed: Option<&[bool]>,
+        prior: Option<&[[f64; 2]]>,
+    ) -> Vec<bool> {
+        let mut subject = start;
+        for _ in 0..GRABCUT_ROUNDS {
+            match self.cut(colours, &subject, fixed, prior) {
+                Some(next) if next != subject => subject = next,
+                _ => break,
+            }
+        }
+        subject
     }
 
     /// One GrabCut step: colour models fitted to `subject` and the rest, then the minimum cut

@@ -269,9 +269,7 @@ impl Grader {
                 (src.x.floor().max(0.0) as u32).min(iw - 1),
                 (src.y.floor().max(0.0) as u32).min(ih - 1),
             );
-            let [r, g, b, a] = self.image.get_pixel(sx, sy).0;
-            let over = |c: u8| ((c as u32 * a as u32 + 255 * (255 - a as u32)) / 255) as u8;
-            image::Rgba([over(r), over(g), over(b), 255])
+            image::Rgba(super::subject::over_white(self.image.get_pixel(sx, sy).0))
         })
     }
 

@@ -91,7 +91,10 @@ fn build(bytes: &[u8]) -> TractResult<Runnable> {
 /// The model's input for `image`: 320 × 320 RGB (alpha over white), divided by its largest
 /// value, normalised per channel; NCHW, row by row.
 pub fn input(image: &RgbaImage) -> Vec<f32> {
-    let rgb = image::DynamicImage::ImageRgba8(composite_on_white(image)).to_rgb32f();
+    let on_white = RgbaImage::from_fn(image.width(), image.height(), |x, y| {
+        image::Rgba(super::subject::over_white(image.get_pixel(x, y).0))
+    });
+    let rgb = image::DynamicImage::ImageRgba8(on_white).to_rgb32f();
     let small = image::imageops::resize(&rgb, SIDE as u32, SIDE as u32, FilterType::Triangle);
     let top = small
         .pixels()
@@ -106,18 +109,6 @@ pub fn input(image: &RgbaImage) -> Vec<f32> {
         }
     }
     data
-}
-
-fn composite_on_white(image: &RgbaImage) -> RgbaImage {
-    let mut out = image.clone();
-    for p in out.pixels_mut() {
-        let a = f32::from(p.0[3]) / 255.0;
-        for c in 0..3 {
-            p.0[c] = (f32::from(p.0[c]) * a + 255.0 * (1.0 - a)).round() as u8;
-        }
-        p.0[3] = 255;
-    }
-    out
 }
 
 /// The model's raw output (`d0`, after its sigmoid) for an input made by [`input`]:

@@ -91,6 +91,12 @@ pub fn luminance([r, g, b, a]: [u8; 4]) -> f64 {
     l * alpha + (1.0 - alpha)
 }
 
+/// An RGBA pixel composited on white, opaque.
+pub fn over_white([r, g, b, a]: [u8; 4]) -> [u8; 4] {
+    let over = |c: u8| ((c as u32 * a as u32 + 255 * (255 - a as u32)) / 255) as u8;
+    [over(r), over(g), over(b), 255]
+}
+
 /// How [`bilinear`] treats positions outside the image.
 #[derive(Clone, Copy, PartialEq)]
 enum Outside {
@@ -147,11 +153,7 @@ pub enum SubjectChoice {
 /// 0.02 or over 0.98).
 pub fn salient_subject(image: &RgbaImage) -> Result<GrayImage, String> {
     let map = saliency::saliency(image)?;
-    let (w, h) = image.dimensions();
-    let size = grabcut::working_size(w, h, 200);
-    let small =
-        image::imageops::resize(&map, size.0, size.1, image::imageops::FilterType::Triangle);
-    let mask = grabcut::saliency_refined(image, small.as_raw(), size).ok_or_else(no_subject)?;
+    let mask = grabcut::saliency_refined(image, &map).ok_or_else(no_subject)?;
     Ok(confident_parts(&mask, &map))
 }
 
