@@ -112,7 +112,7 @@ fn analyse(
     baud: Option<u32>,
     record: bool,
 ) -> Result<(Estimate, Vec<f64>), ProgramError> {
-    let mut state = MachineState::new(settings.arc_tolerance_mm);
+    let mut state = MachineState::for_machine(settings);
     let bytes_per_second = baud.map(|b| b as f64 / 10.0);
     let mut items = Vec::new();
     let mut actions = Vec::new();

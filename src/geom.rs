@@ -89,6 +89,27 @@ pub fn place(
     margin_mm: f64,
     accuracy_mm: f64,
 ) -> Result<BezPath, PlaceError> {
+    let mut path = place_on_bed(drawing, bed, placement, margin_mm, accuracy_mm)?;
+    let (w, h) = (bed.width_mm, bed.height_mm);
+    let to_machine = match bed.origin {
+        Corner::FrontLeft => Affine::IDENTITY,
+        Corner::BackLeft => Affine::new([1.0, 0.0, 0.0, -1.0, 0.0, h]),
+        Corner::FrontRight => Affine::new([-1.0, 0.0, 0.0, 1.0, w, 0.0]),
+        Corner::BackRight => Affine::new([-1.0, 0.0, 0.0, -1.0, w, h]),
+    };
+    path.apply_affine(to_machine);
+    Ok(path)
+}
+
+/// The drawing's path on `bed` as seen from above, mm from its front-left corner, y towards
+/// the back: where [`place`] puts it before the machine's own frame.
+pub fn place_on_bed(
+    drawing: &Drawing,
+    bed: &Bed,
+    placement: &Placement,
+    margin_mm: f64,
+    accuracy_mm: f64,
+) -> Result<BezPath, PlaceError> {
     let mut path = to_mm(drawing, placement, accuracy_mm)?;
     // Lower-left corner to `at` (bed view, y up), then into the machine's frame.
     let b = path.bounding_box();
@@ -113,14 +134,6 @@ pub fn place(
             bed_h: bed.height_mm,
         });
     }
-    let (w, h) = (bed.width_mm, bed.height_mm);
-    let to_machine = match bed.origin {
-        Corner::FrontLeft => Affine::IDENTITY,
-        Corner::BackLeft => Affine::new([1.0, 0.0, 0.0, -1.0, 0.0, h]),
-        Corner::FrontRight => Affine::new([-1.0, 0.0, 0.0, 1.0, w, 0.0]),
-        Corner::BackRight => Affine::new([-1.0, 0.0, 0.0, -1.0, w, h]),
-    };
-    path.apply_affine(to_machine);
     Ok(path)
 }
 

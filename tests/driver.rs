@@ -10,7 +10,9 @@ use sld::grbl::device::{DeviceConfig, DeviceState, Faults};
 use sld::grbl::job::Job;
 use sld::grbl::link::Link;
 use sld::grbl::sim::{Sim, SimOptions};
-use sld::grbl::stream::{Driver, OnError, Protocol, Stop, StreamError, StreamOptions};
+use sld::grbl::stream::{
+    Driver, LaserModeNeed, OnError, Protocol, Stop, StreamError, StreamOptions,
+};
 use sld::machine::Profile;
 use tokio_serial::SerialPortBuilderExt;
 
@@ -110,7 +112,7 @@ async fn stream(
     let mut driver = Driver::new(&mut link, options, cancel);
     let settings = profile().grbl.unwrap();
     driver
-        .connect(&settings, job.uses_laser, &mut |_| {})
+        .connect(&settings, LaserModeNeed::of(&profile(), job), &mut |_| {})
         .await?;
     driver.run(job, &mut |_| {}).await
 }
@@ -372,7 +374,7 @@ async fn the_machine_settings_win_over_the_profile_with_a_notice() {
     let mut driver = Driver::new(&mut link, options(), Arc::default());
     let mut notices = Vec::new();
     let machine = driver
-        .connect(&profile().grbl.unwrap(), true, &mut |e| {
+        .connect(&profile().grbl.unwrap(), LaserModeNeed::On, &mut |e| {
             if let sld::grbl::stream::Event::Notice(n) = e {
                 notices.push(n)
             }
@@ -395,7 +397,7 @@ async fn check_mode_finds_refused_lines_before_anything_moves() {
     let mut link = Link::new(port, Duration::from_secs(2));
     let mut driver = Driver::new(&mut link, options(), Arc::default());
     driver
-        .connect(&profile().grbl.unwrap(), true, &mut |_| {})
+        .connect(&profile().grbl.unwrap(), LaserModeNeed::On, &mut |_| {})
         .await
         .unwrap();
     let err = driver.check(&job).await.unwrap_err();

@@ -3,7 +3,7 @@
 
 mod support;
 
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use std::path::Path;
@@ -12,18 +12,7 @@ use sld::grbl::device::{DeviceConfig, Faults};
 use sld::grbl::job::Job;
 use sld::grbl::sim::{Sim, SimOptions};
 use sld::machine::Profile;
-use support::SimProcess;
-
-fn sld(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sld"))
-        .args(args)
-        .output()
-        .expect("sld runs")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
+use support::{SimProcess, sld, text};
 
 /// The lines `sld export --format gcode` writes for the same job, as the driver sends them.
 fn exported_lines(dir: &std::path::Path, extra: &[&str]) -> usize {

@@ -58,6 +58,7 @@ fn settings() -> GrblSettings {
         },
         stepper_idle_lock_ms: 25,
         homing: false,
+        axes: Default::default(),
     }
 }
 
@@ -272,7 +273,9 @@ fn bad_lines_name_line_and_column_with_grbl_codes() {
     assert_eq!(e.error.column, 10);
     let e = parse_program("G1 X1\nG1 X-\n").unwrap_err();
     assert_eq!((e.line, e.error.code, e.error.column), (2, 2, 5));
-    assert_eq!(parse_line("G1 Q5").unwrap_err().code, 20);
+    // A letter GRBL does not read is refused where the firmware's word loop meets it.
+    let e = estimate("G1 Q5\n", &settings(), None).unwrap_err();
+    assert_eq!((e.error.code, e.error.column), (20, 4));
     assert_eq!(parse_line("G1 X1 (open").unwrap_err().code, 1);
     assert_eq!(parse_line("#5=1").unwrap_err().code, 1);
     assert_eq!(

@@ -106,6 +106,27 @@ fn a_drawing_and_its_exports_are_the_command_lines_own() {
             "csv",
             vec!["--width-mm", "100", "--force"],
         ),
+        (
+            "gcode",
+            "grbl-servo-plotter",
+            json!({ "width-mm": 90, "paper": "letter" }),
+            "nc",
+            vec!["--width-mm", "90", "--paper", "letter"],
+        ),
+        (
+            "hpgl",
+            "hpgl-plotter",
+            json!({ "width-mm": 120 }),
+            "plt",
+            vec!["--width-mm", "120"],
+        ),
+        (
+            "svg",
+            "grbl-z-plotter",
+            json!({ "width-mm": 120 }),
+            "svg",
+            vec!["--width-mm", "120"],
+        ),
     ] {
         let (status, bytes) = studio.post_json(
             "/api/export",
@@ -165,6 +186,25 @@ fn a_drawing_and_its_exports_are_the_command_lines_own() {
         stitches["estimate"]["stitches"].as_u64().unwrap() > 50,
         "{stitches}"
     );
+    // A plotter's pen: down once along the drawing, up to and from it, on the paper.
+    for machine in ["grbl-servo-plotter", "grbl-z-plotter", "hpgl-plotter"] {
+        let pen = view(machine, json!({ "width-mm": 100 }));
+        assert_eq!(pen["kind"], "plotter", "{pen}");
+        let runs = pen["runs"].as_array().unwrap();
+        assert_eq!(
+            runs.iter().filter(|r| r["on"] == true).count(),
+            1,
+            "{machine}: {pen}"
+        );
+        assert_eq!(
+            runs.last().unwrap()["on"],
+            false,
+            "{machine}: the pen ends up"
+        );
+        let drawn = pen["marked_mm"].as_f64().unwrap();
+        assert!(drawn > 100.0, "{machine}: {drawn} mm drawn");
+        assert!(pen["estimate"]["total_seconds"].as_f64().unwrap() > drawn / 100.0);
+    }
     let wire = view("diwire", json!({ "width-mm": 100, "force": true }));
     assert!(wire["bends"].as_u64().unwrap() > 10 && wire["wire"].as_array().unwrap().len() > 10);
 }

@@ -361,13 +361,59 @@ async fn the_page_draws_exports_and_streams_in_a_real_browser() {
         .unwrap();
     assert!(stitches > 50, "pyembroidery read {stitches} stitches");
 
+    // A pen plotter: no power, a paper to choose, the pen's path on the paper; an HP-GL one
+    // exports HP-GL and has no control panel.
+    choose(&c, "machine", "grbl-servo-plotter").await;
+    assert_eq!(
+        js(
+            &c,
+            "[document.querySelector('[data-opt=power]').closest('label').hidden, \
+             document.getElementById('paper').closest('label').hidden, \
+             document.getElementById('job-panel').hidden, document.getElementById('frame').hidden]"
+        )
+        .await,
+        json!([true, false, false, false])
+    );
+    choose(&c, "paper", "letter").await;
+    click(&c, "view").await;
+    until(
+        &c,
+        "document.querySelector('#machine-svg path.cut') && document.getElementById('view-status').textContent.includes('paper')",
+        "the pen's path",
+        20,
+    )
+    .await;
+    let status = text(&c, "view-status").await;
+    assert!(status.contains("drawn"), "{status}");
+    assert_eq!(
+        js(
+            &c,
+            "document.querySelectorAll('#machine-svg path.cut').length"
+        )
+        .await,
+        json!(1),
+        "one pen-down"
+    );
+    screenshot(&c, "plotter").await;
+    choose(&c, "paper", "").await;
+    choose(&c, "machine", "hpgl-plotter").await;
+    assert_eq!(
+        js(
+            &c,
+            "[Array.from(document.getElementById('format').options).map((o) => o.value).join(' '), \
+             document.getElementById('job-panel').hidden]"
+        )
+        .await,
+        json!(["hpgl svg", true])
+    );
+
     // The laser job on the bed, with rulers; then the studio's simulator, connected, the job
     // confirmed and streamed, the page reloaded mid-job, finished.
     choose(&c, "machine", "generic-grbl-laser").await;
     click(&c, "view").await;
     until(
         &c,
-        "document.querySelector('#machine-svg path.cut')",
+        "document.querySelector('#machine-svg[data-kind=laser] path.cut')",
         "the laser path",
         20,
     )

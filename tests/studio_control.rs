@@ -533,3 +533,67 @@ fn beyond_loopback_every_request_needs_the_token() {
         "403"
     );
 }
+
+#[test]
+fn a_plotter_job_is_sent_as_shown_and_its_frame_keeps_the_pen_up() {
+    const PLOTTER: &str = "grbl-servo-plotter";
+    let studio = Studio::start();
+    let sim = SimProcess::start(PLOTTER, 20.0);
+    studio.json(
+        "/api/connect",
+        &json!({ "port": sim.port, "machine": PLOTTER }),
+    );
+    let drawing = letter(&studio, "S");
+    let body = json!({ "drawing": drawing, "machine": PLOTTER, "options": { "width-mm": 50 } });
+    let plan = studio.json("/api/job", &body);
+    assert_eq!(plan["kind"], "plotter", "{plan}");
+    assert_eq!(plan["feed_mm_min"], 3000.0, "the profile's pen-down feed");
+    assert!(
+        plan["power_percent"].is_null(),
+        "a pen has no power: {plan}"
+    );
+    // The size is what the pen draws, not the travel from the park position.
+    let size = plan["size_mm"].as_array().unwrap();
+    assert!((size[0].as_f64().unwrap() - 50.0).abs() < 0.5, "{plan}");
+    assert_eq!(
+        plan["bed_mm"],
+        json!([297.0, 210.0]),
+        "the bed is the A4 paper"
+    );
+
+    // Frame first: the pen goes up, and never down.
+    let frame = studio.json("/api/frame", &with(&body, json!({ "hash": plan["hash"] })));
+    assert_eq!(frame["kind"], "frame");
+    let done = wait_for(&studio, "/api/send", "the frame", |s| {
+        matches!(s["state"].as_str(), Some("done" | "failed" | "stopped"))
+    });
+    assert_eq!(done["state"], "done", "{done}");
+    let framed = sim.accepted();
+    let up = sld::gcode::parse::compact("M3 S50").unwrap();
+    let down = sld::gcode::parse::compact("M3 S30").unwrap();
+    let lift = framed
+        .iter()
+        .position(|l| *l == up)
+        .expect("the pen lifted");
+    let first_move = framed
+        .iter()
+        .position(|l| l.starts_with("G0") || l.starts_with("G1"));
+    assert!(first_move.is_some_and(|m| lift < m), "{framed:?}");
+    assert!(
+        !framed.contains(&down),
+        "the frame lowered the pen: {framed:?}"
+    );
+
+    // The job: the pen down once, up at the end, M5 last.
+    let before = framed.len();
+    studio.json("/api/send", &with(&body, json!({ "hash": plan["hash"] })));
+    let done = wait_for(&studio, "/api/send", "the job", |s| {
+        matches!(s["state"].as_str(), Some("done" | "failed" | "stopped"))
+    });
+    assert_eq!(done["state"], "done", "{done}");
+    let job: Vec<String> = sim.accepted()[before..].to_vec();
+    assert_eq!(job.iter().filter(|l| **l == down).count(), 1, "{job:?}");
+    let last_pen = job.iter().rposition(|l| *l == down || *l == up).unwrap();
+    assert_eq!(job[last_pen], up);
+    assert_eq!(job.last().map(String::as_str), Some("M5"));
+}

@@ -616,7 +616,7 @@ fn synthetic_job(lines: usize) -> String {
 }
 
 fn bench_stream(lines: usize, baud: u32) -> anyhow::Result<()> {
-    use sld::grbl::stream::{Driver, Protocol, StreamOptions};
+    use sld::grbl::stream::{Driver, LaserModeNeed, Protocol, StreamOptions};
     use tokio_serial::SerialPortBuilderExt;
     let profile = sld::machine::Profile::load("ortur-lm2-pro")?;
     let settings = profile.grbl.expect("laser profile");
@@ -669,7 +669,9 @@ fn bench_stream(lines: usize, baud: u32) -> anyhow::Result<()> {
                 ..StreamOptions::default()
             };
             let mut driver = Driver::new(&mut link, options, Default::default());
-            driver.connect(&settings, true, &mut |_| {}).await?;
+            driver
+                .connect(&settings, LaserModeNeed::On, &mut |_| {})
+                .await?;
             let started = Instant::now();
             driver.run(&job, &mut |_| {}).await?;
             anyhow::Ok(started.elapsed().as_secs_f64())

@@ -1,10 +1,11 @@
-//! `sld estimate job.gcode|drawing.sld.json --machine PROFILE [--grbl-settings $$.txt]`
+//! `sld estimate job.gcode|job.hpgl|drawing.sld.json --machine PROFILE [--grbl-settings $$.txt]`
 
 use std::path::PathBuf;
 
 use anyhow::Context as _;
 use sld::drawing::Drawing;
 use sld::estimate::{Estimate, estimate};
+use sld::export::hpgl;
 use sld::machine::Profile;
 
 use super::embroidery::{self, EmbroideryArgs};
@@ -13,7 +14,8 @@ use super::wire::WireArgs;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A G-code file, or a drawing (`.sld.json`) to build the laser job from first.
+    /// A G-code file (an HP-GL file for an HP-GL plotter), or a drawing (`.sld.json`) to
+    /// build the machine's job from first.
     input: PathBuf,
     /// Machine profile (name or path).
     #[arg(long)]
@@ -36,7 +38,25 @@ pub struct Args {
 }
 
 pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
-    let profile = Profile::load(&args.machine)?;
+    let profile = args.laser.on_paper(Profile::load(&args.machine)?)?;
+    if profile.plotter.is_some_and(|p| p.hpgl.is_some()) {
+        let is_drawing = args.input.to_string_lossy().ends_with(".json");
+        let text = if is_drawing {
+            let drawing = Drawing::read(&args.input)?;
+            super::warn_made_for(ctx, &drawing, &profile, args.laser.width_mm);
+            args.laser.hpgl(&drawing, &profile)?
+        } else {
+            std::fs::read_to_string(&args.input)
+                .with_context(|| format!("{}: cannot read", args.input.display()))?
+        };
+        let e = hpgl_estimate(&text, &profile).with_context(|| args.input.display().to_string())?;
+        if args.json {
+            println!("{}", serde_json::to_string(&e)?);
+        } else {
+            print_hpgl(&e, &profile);
+        }
+        return Ok(());
+    }
     if profile.kind == sld::machine::Kind::Embroidery {
         let settings = profile.embroidery.as_ref().expect("embroidery profile");
         let pattern = if embroidery::is_stitch_file(&args.input) {
@@ -107,6 +127,76 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
         print_table(&e);
     }
     Ok(())
+}
+
+/// An HP-GL job timed by sld's plotter model (`export::hpgl`), refused if it leaves the paper.
+fn hpgl_estimate(text: &str, profile: &Profile) -> anyhow::Result<hpgl::Estimate> {
+    let settings = profile
+        .plotter
+        .and_then(|p| p.hpgl)
+        .context("not an HP-GL plotter")?;
+    let program = hpgl::read(text, settings.units_per_mm)?;
+    let e = hpgl::estimate(&program, profile)?;
+    let bed = profile.bed.expect("plotters have a bed");
+    if let Some([lo, hi]) = e.bounds_mm {
+        let tol = 0.5 / settings.units_per_mm;
+        if lo[0] < -tol || lo[1] < -tol || hi[0] > bed.width_mm + tol || hi[1] > bed.height_mm + tol
+        {
+            anyhow::bail!(
+                "the job leaves the {} x {} mm paper: it reaches X {:.3} … {:.3}, Y {:.3} … {:.3} mm",
+                bed.width_mm,
+                bed.height_mm,
+                lo[0],
+                hi[0],
+                lo[1],
+                hi[1]
+            );
+        }
+    }
+    Ok(e)
+}
+
+/// The one-line estimate `sld export --format hpgl` prints.
+pub fn print_hpgl_summary(text: &str, profile: &Profile) -> anyhow::Result<()> {
+    let e = hpgl_estimate(text, profile)?;
+    eprintln!(
+        "{:.0} mm drawn, pen down {} time(s), about {} on {}",
+        e.draw_length_mm,
+        e.pen_downs,
+        super::hms(e.total_seconds),
+        profile.name
+    );
+    Ok(())
+}
+
+fn print_hpgl(e: &hpgl::Estimate, profile: &Profile) {
+    println!(
+        "total        {}  (sld's HP-GL model, see export::hpgl)",
+        clock(e.total_seconds)
+    );
+    println!(
+        "drawing      {}  {:.1} mm",
+        clock(e.drawing_seconds),
+        e.draw_length_mm
+    );
+    println!(
+        "travel       {}  {:.1} mm",
+        clock(e.travel_seconds),
+        e.travel_length_mm
+    );
+    println!(
+        "pen          {}  ({} down)",
+        clock(e.pen_seconds),
+        e.pen_downs
+    );
+    let baud = profile.plotter.and_then(|p| p.hpgl).map_or(0, |h| h.baud);
+    println!("serial       {} at {baud} baud", clock(e.transfer_seconds));
+    if let Some([lo, hi]) = e.bounds_mm {
+        println!(
+            "bounds       X {:.2} … {:.2}  Y {:.2} … {:.2} mm",
+            lo[0], hi[0], lo[1], hi[1]
+        );
+    }
 }
 
 /// Hours, minutes and seconds, as a person reads a job time, and the exact seconds.

@@ -13,10 +13,13 @@ use super::wire::{self, WireArgs};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Format {
-    /// One path in the source image's pixel frame.
+    /// One path in the source image's pixel frame; with --machine, at size in mm on the
+    /// machine's bed or paper (for plotter software: AxiDraw, Inkscape, vpype).
     Svg,
-    /// GRBL 1.1 laser G-code for a laser profile (--machine).
+    /// GRBL 1.1 G-code for a laser or a GRBL pen plotter profile (--machine).
     Gcode,
+    /// HP-GL for an HP-GL plotter or cutter profile (--machine).
+    Hpgl,
     /// Wire bends as CSV: index,feed_mm,bend_deg,commanded_deg,rotate_deg (wire profile).
     Bends,
     /// The same bend plan as JSON, with crossings and deviation.
@@ -55,7 +58,7 @@ fn machine(ctx: &super::Context, args: &Args, drawing: &Drawing) -> anyhow::Resu
     let Some(name) = &args.machine else {
         bail!("this format needs --machine (see `sld machines`)");
     };
-    let profile = Profile::load(name)?;
+    let profile = args.laser.on_paper(Profile::load(name)?)?;
     super::warn_made_for(ctx, drawing, &profile, args.laser.width_mm);
     Ok(profile)
 }
@@ -68,6 +71,11 @@ fn write(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
 pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     let drawing = Drawing::read(&args.drawing)?;
     match args.format {
+        Format::Svg if args.machine.is_some() => {
+            let profile = machine(ctx, &args, &drawing)?;
+            let text = svg::at_size(&drawing, &profile, &args.laser.placement())?;
+            write(&args.output, &text)?;
+        }
         Format::Svg => {
             let options = SvgOptions {
                 width_mm: args.laser.width_mm,
@@ -79,6 +87,14 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             let profile = machine(ctx, &args, &drawing)?;
             let text = args.laser.job(&drawing, &args.drawing, &profile)?;
             write(&args.output, &text)?;
+        }
+        Format::Hpgl => {
+            let profile = machine(ctx, &args, &drawing)?;
+            let text = args.laser.hpgl(&drawing, &profile)?;
+            write(&args.output, &text)?;
+            if !ctx.quiet {
+                super::estimate::print_hpgl_summary(&text, &profile)?;
+            }
         }
         Format::Dst | Format::Pes => {
             let profile = machine(ctx, &args, &drawing)?;

@@ -1,12 +1,14 @@
-//! Arguments shared by the commands that build a laser job from a drawing.
+//! Arguments shared by the commands that build a laser or pen-plotter job from a drawing.
 
 use std::path::PathBuf;
 
 use anyhow::Context as _;
 use sld::drawing::Drawing;
 use sld::export::gcode::{self, LaserJob};
+use sld::export::hpgl::HpglJob;
+use sld::export::plotter::{self, PlotterJob};
 use sld::geom::Placement;
-use sld::machine::Profile;
+use sld::machine::{Kind, Profile};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LaserArgs {
@@ -22,7 +24,11 @@ pub struct LaserArgs {
     /// Rotate the drawing counter-clockwise, degrees.
     #[arg(long, default_value_t = 0.0)]
     pub rotate: f64,
-    /// Feed while engraving, mm/min (the profile's default otherwise).
+    /// A plotter's paper: A4, A3 or letter (landscape), or with -portrait (the profile's
+    /// otherwise).
+    #[arg(long)]
+    pub paper: Option<sld::machine::paper::Paper>,
+    /// Feed while engraving or with the pen down, mm/min (the profile's default otherwise).
     #[arg(long)]
     pub feed: Option<f64>,
     /// Laser power, percent of $30 (the profile's default otherwise).
@@ -60,9 +66,66 @@ impl LaserArgs {
         }
     }
 
-    /// The G-code of `drawing` (read from `path`) on `profile`. The header names the drawing by
-    /// its file name, not the directory it was read from, so the same drawing gives the same
-    /// bytes wherever it lies (the studio's exports equal the command line's).
+    /// `profile` on the paper `--paper` names (a plotter's; refused for other kinds).
+    pub fn on_paper(&self, profile: Profile) -> anyhow::Result<Profile> {
+        match self.paper {
+            None => Ok(profile),
+            Some(_) if profile.kind != Kind::Plotter => {
+                anyhow::bail!(
+                    "--paper is for plotters; {} is {} profile",
+                    profile.name,
+                    profile.kind.with_article()
+                )
+            }
+            Some(paper) => {
+                let name = profile.name.clone();
+                profile
+                    .on_paper(paper)
+                    .map_err(|e| anyhow::anyhow!("--paper: {name}: {e}"))
+            }
+        }
+    }
+
+    /// Refuses the laser's flags for a plotter: they would be silently ignored.
+    fn plotter_flags(&self) -> anyhow::Result<()> {
+        let laser_only = [
+            ("--power", self.power.is_some()),
+            ("--constant-power", self.constant_power),
+            ("--z-step", self.z_step != 0.0),
+            ("--template", self.template.is_some()),
+        ];
+        match laser_only.iter().find(|(_, given)| *given) {
+            Some((flag, _)) => anyhow::bail!("{flag} is for lasers; a plotter's pen has no power"),
+            None => Ok(()),
+        }
+    }
+
+    /// The HP-GL of `drawing` on an HP-GL plotter profile.
+    pub fn hpgl(&self, drawing: &Drawing, profile: &Profile) -> anyhow::Result<String> {
+        self.plotter_flags()?;
+        let job = HpglJob {
+            feed_mm_min: self.plotter_feed(profile),
+            passes: self.passes,
+            tolerance_mm: self.tolerance.unwrap_or(0.02),
+        };
+        Ok(sld::export::hpgl::drawing_job(
+            drawing,
+            profile,
+            &self.placement(),
+            &job,
+        )?)
+    }
+
+    fn plotter_feed(&self, profile: &Profile) -> f64 {
+        self.feed
+            .or(profile.plotter.map(|p| p.draw_feed_mm_min))
+            .unwrap_or(1000.0)
+    }
+
+    /// The G-code of `drawing` (read from `path`) on `profile`, a laser or a GRBL plotter. The
+    /// header names the drawing by its file name, not the directory it was read from, so the
+    /// same drawing gives the same bytes wherever it lies (the studio's exports equal the
+    /// command line's).
     pub fn job(
         &self,
         drawing: &Drawing,
@@ -73,6 +136,22 @@ impl LaserArgs {
             || path.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
         );
+        if profile.kind == Kind::Plotter {
+            self.plotter_flags()?;
+            let job = PlotterJob {
+                feed_mm_min: self.plotter_feed(profile),
+                passes: self.passes,
+                tolerance_mm: self.tolerance.unwrap_or(0.02),
+                arcs: self.arcs,
+                source,
+            };
+            return Ok(plotter::drawing_job(
+                drawing,
+                profile,
+                &self.placement(),
+                &job,
+            )?);
+        }
         let laser = profile.laser;
         let template = match &self.template {
             Some(p) => std::fs::read_to_string(p)

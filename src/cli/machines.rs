@@ -12,7 +12,7 @@ pub struct Args {
 pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     if let Some(name) = args.show {
         let profile = Profile::load(&name)?;
-        print!("{}", toml::to_string(&profile)?);
+        print!("{}", toml::to_string(&profile.as_written())?);
         return Ok(());
     }
     for p in Profile::builtin() {

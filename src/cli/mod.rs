@@ -44,7 +44,7 @@ enum Command {
     Estimate(estimate::Args),
     /// List the built-in machine profiles.
     Machines(machines::Args),
-    /// Stream a drawing to a GRBL laser (`--dry-run`: the time estimate only).
+    /// Stream a drawing to a GRBL laser or pen plotter (`--dry-run`: the time estimate only).
     Engrave(stream::EngraveCommand),
     /// Stream any G-code file to a GRBL machine, with the same checks and safety stops.
     Stream(stream::StreamCommand),

@@ -15,7 +15,8 @@ use sld::drawing::Drawing;
 use sld::grbl::job::Job;
 use sld::grbl::link::Link;
 use sld::grbl::stream::{
-    Driver, Event, JobPlan, Machine, OnError, Progress, Protocol, StreamOptions, Summary,
+    Driver, Event, JobPlan, LaserModeNeed, Machine, OnError, Progress, Protocol, StreamOptions,
+    Summary,
 };
 use sld::machine::{GrblSettings, Kind, Profile};
 use tokio_serial::SerialPortBuilderExt;
@@ -81,7 +82,7 @@ pub struct StreamCommand {
 pub struct EngraveCommand {
     /// The drawing (`.sld.json`).
     drawing: PathBuf,
-    /// Laser profile (name or path).
+    /// Laser or GRBL pen-plotter profile (name or path).
     #[arg(long)]
     machine: String,
     /// Print the time estimate and what would be sent; touch no port.
@@ -107,8 +108,10 @@ pub fn run_stream(ctx: &super::Context, args: StreamCommand) -> anyhow::Result<(
 }
 
 pub fn run_engrave(ctx: &super::Context, args: EngraveCommand) -> anyhow::Result<()> {
-    let profile = Profile::load(&args.machine)?;
-    profile.expect_kind(Kind::Laser)?;
+    let profile = args.laser.on_paper(Profile::load(&args.machine)?)?;
+    if profile.kind != Kind::Plotter {
+        profile.expect_kind(Kind::Laser)?;
+    }
     let drawing = Drawing::read(&args.drawing)?;
     super::warn_made_for(ctx, &drawing, &profile, args.laser.width_mm);
     let text = args.laser.job(&drawing, &args.drawing, &profile)?;
@@ -222,6 +225,7 @@ pub fn prepare(
     let settings = grbl_settings(profile)?;
     let options = options(args, &settings)?;
     let job = Job::from_gcode(text, source, &settings, profile.bed.as_ref())?;
+    let laser_mode = LaserModeNeed::of(profile, &job);
     let Some(port) = args.port.clone() else {
         bail!("--port is needed to stream (or --dry-run for the estimate)");
     };
@@ -234,6 +238,7 @@ pub fn prepare(
         plan: JobPlan {
             from_line: args.from_line,
             bed: profile.bed,
+            laser_mode,
         },
     })
 }
@@ -254,7 +259,7 @@ impl Prepared {
         let mut link = Link::new(serial, self.options.timeout);
         let mut driver = Driver::new(&mut link, self.options.clone(), cancel);
         let machine = driver
-            .connect(&self.settings, self.job.uses_laser, events)
+            .connect(&self.settings, self.plan.laser_mode, events)
             .await?;
         let summary = driver
             .stream_job(self.job, &self.plan, &machine, events)

@@ -61,23 +61,12 @@ pub fn laser_gcode(
     let laser = profile
         .laser
         .ok_or_else(|| GcodeError::Setting("the profile has no [laser] settings".into()))?;
-    if !(job.feed_mm_min > 0.0 && job.feed_mm_min.is_finite()) {
-        return Err(GcodeError::Setting(format!(
-            "--feed {} must be positive",
-            job.feed_mm_min
-        )));
-    }
+    check_motion(job.feed_mm_min, job.passes, job.tolerance_mm)?;
     if !(0.0..=100.0).contains(&job.power_percent) {
         return Err(GcodeError::Setting(format!(
             "--power {} must be between 0 and 100 %",
             job.power_percent
         )));
-    }
-    if job.passes == 0 {
-        return Err(GcodeError::Setting("--passes must be at least 1".into()));
-    }
-    if job.tolerance_mm.is_nan() || job.tolerance_mm <= 0.0 {
-        return Err(GcodeError::Setting("--tolerance must be positive".into()));
     }
     let (head, foot) = template
         .split_once("{{job}}")
@@ -85,13 +74,7 @@ pub fn laser_gcode(
     let s_value =
         grbl.spindle_min + (grbl.spindle_max - grbl.spindle_min) * job.power_percent / 100.0;
     let mode = if job.constant_power { "M3" } else { "M4" };
-    let (start, pieces) = if job.arcs {
-        super::arcs::fit(path, job.tolerance_mm)
-    } else {
-        let points = flatten(path, job.tolerance_mm);
-        let ends = points[1..].iter().map(|&end| Piece::Line { end });
-        (points[0], ends.collect())
-    };
+    let (start, pieces) = moves_of(path, job.tolerance_mm, job.arcs);
     let (lo, hi) = extent(start, &pieces);
     let fill = |t: &str| {
         t.replace("{source}", &sanitize(&job.source))
@@ -115,9 +98,9 @@ pub fn laser_gcode(
             out.push_str(&format!("G1 Z{} F{}\n", fixed3(z), fixed3(job.feed_mm_min)));
         }
         let mut moves = MoveWriter::new(start);
+        let first = format!(" F{} S{}", fixed3(job.feed_mm_min), fixed3(s_value));
         for (i, piece) in pieces.iter().enumerate() {
-            let first = (i == 0).then_some((job.feed_mm_min, s_value));
-            moves.write(&mut out, piece, first);
+            moves.write(&mut out, piece, if i == 0 { &first } else { "" });
         }
     }
     push_lines(&mut out, &fill(foot));
@@ -131,6 +114,37 @@ pub fn laser_gcode(
         fixed3(laser.park_mm[1])
     ));
     Ok(out)
+}
+
+/// The checks every G-code job makes of its feed, passes and tolerance.
+pub(super) fn check_motion(
+    feed_mm_min: f64,
+    passes: usize,
+    tolerance_mm: f64,
+) -> Result<(), GcodeError> {
+    if !(feed_mm_min > 0.0 && feed_mm_min.is_finite()) {
+        return Err(GcodeError::Setting(format!(
+            "--feed {feed_mm_min} must be positive"
+        )));
+    }
+    if passes == 0 {
+        return Err(GcodeError::Setting("--passes must be at least 1".into()));
+    }
+    if tolerance_mm.is_nan() || tolerance_mm <= 0.0 {
+        return Err(GcodeError::Setting("--tolerance must be positive".into()));
+    }
+    Ok(())
+}
+
+/// The path as a start point and G1 lines, or G2/G3 arcs where they fit, within `tolerance`.
+pub(super) fn moves_of(path: &BezPath, tolerance: f64, arcs: bool) -> (DVec2, Vec<Piece>) {
+    if arcs {
+        super::arcs::fit(path, tolerance)
+    } else {
+        let points = flatten(path, tolerance);
+        let ends = points[1..].iter().map(|&end| Piece::Line { end });
+        (points[0], ends.collect())
+    }
 }
 
 /// The bounding box of the moves, for the template's bounds placeholders.
@@ -147,22 +161,22 @@ fn extent(start: DVec2, pieces: &[Piece]) -> ([f64; 2], [f64; 2]) {
 
 /// Writes moves with modal G1/G2/G3, numbers as GRBL will read them: arc centres are given
 /// from the start point as written (rounded), so GRBL's radius check sees what we meant.
-struct MoveWriter {
+pub(super) struct MoveWriter {
     /// The last point as written (3 decimals).
     at: DVec2,
     mode: Option<&'static str>,
 }
 
 impl MoveWriter {
-    fn new(start: DVec2) -> Self {
+    pub(super) fn new(start: DVec2) -> Self {
         MoveWriter {
             at: rounded(start),
             mode: None,
         }
     }
 
-    /// Writes one move; `first` adds the feed and the S value.
-    fn write(&mut self, out: &mut String, piece: &Piece, first: Option<(f64, f64)>) {
+    /// Writes one move with `words` (such as ` F1000 S500`) at its end.
+    pub(super) fn write(&mut self, out: &mut String, piece: &Piece, words: &str) {
         let end = rounded(piece.end());
         let (code, extra) = match *piece {
             Piece::Line { .. } => ("G1", String::new()),
@@ -180,10 +194,11 @@ impl MoveWriter {
             line.push(' ');
             self.mode = Some(code);
         }
-        line.push_str(&format!("X{} Y{}{extra}", fixed3(end.x), fixed3(end.y)));
-        if let Some((feed, s)) = first {
-            line.push_str(&format!(" F{} S{}", fixed3(feed), fixed3(s)));
-        }
+        line.push_str(&format!(
+            "X{} Y{}{extra}{words}",
+            fixed3(end.x),
+            fixed3(end.y)
+        ));
         out.push_str(&line);
         out.push('\n');
         self.at = end;
@@ -196,7 +211,7 @@ fn rounded(p: DVec2) -> DVec2 {
 }
 
 /// Appends template text line by line with `\n` endings, skipping blank lines.
-fn push_lines(out: &mut String, text: &str) {
+pub(super) fn push_lines(out: &mut String, text: &str) {
     for line in text.lines() {
         let line = line.trim_end();
         if !line.is_empty() {
@@ -207,7 +222,7 @@ fn push_lines(out: &mut String, text: &str) {
 }
 
 /// Comments must not open or close other comments, nor run past GRBL's line limit.
-fn sanitize(s: &str) -> String {
+pub(super) fn sanitize(s: &str) -> String {
     s.chars()
         .filter(|c| !matches!(c, '(' | ')' | ';' | '\n' | '\r'))
         .take(40)
@@ -225,6 +240,73 @@ pub fn flatten(path: &BezPath, tolerance: f64) -> Vec<DVec2> {
         }
     }
     points
+}
+
+/// A run of moves with the tool marking (the laser on, a plotter's pen down) or travelling.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MarkRun {
+    pub marking: bool,
+    /// Machine mm (x, y), from where the run starts.
+    pub points: Vec<[f64; 2]>,
+}
+
+/// The moves of `text`, a job for `profile` as this crate writes it, in runs that mark or
+/// travel, read by GRBL's own interpretation of each line (lines GRBL refuses are skipped):
+/// a laser marks where the laser is on, a plotter where its pen is down (after its pen-down
+/// line and before its pen-up one, [`super::plotter::pen_down_after`]).
+pub fn marked_runs(profile: &Profile, text: &str) -> Vec<MarkRun> {
+    use crate::gcode::interpret::{Action, MachineState};
+    use crate::gcode::parse::{Line, parse_line};
+    let plotter = profile.kind == crate::machine::Kind::Plotter;
+    let mut state = match &profile.grbl {
+        Some(g) => MachineState::for_machine(g),
+        None => MachineState::new(0.002),
+    };
+    let mut actions = Vec::new();
+    let mut runs: Vec<MarkRun> = Vec::new();
+    let (mut at, mut pen_down) = ([0.0, 0.0], false);
+    for raw in text.lines() {
+        if let Some(d) = super::plotter::pen_down_after(profile, raw) {
+            pen_down = d;
+        }
+        let Ok(Line::Block(block)) = parse_line(raw) else {
+            continue;
+        };
+        actions.clear();
+        if state.apply(&block, &mut actions).is_err() {
+            continue;
+        }
+        for a in &actions {
+            let Action::Move(m) = a else { continue };
+            let to = [m.target[0], m.target[1]];
+            if to == at {
+                continue;
+            }
+            let marking = if plotter { pen_down } else { m.laser_on };
+            match runs.last_mut() {
+                Some(run) if run.marking == marking => run.points.push(to),
+                _ => runs.push(MarkRun {
+                    marking,
+                    points: vec![at, to],
+                }),
+            }
+            at = to;
+        }
+    }
+    runs
+}
+
+/// Where a job marks: the bounds of its marking runs.
+pub fn marked_bounds(runs: &[MarkRun]) -> Option<([f64; 2], [f64; 2])> {
+    let points: Vec<DVec2> = runs
+        .iter()
+        .filter(|r| r.marking)
+        .flat_map(|r| r.points.iter().map(|&p| DVec2::from(p)))
+        .collect();
+    (!points.is_empty()).then(|| {
+        let (lo, hi) = crate::curve::bounds_of(&points);
+        ([lo.x, lo.y], [hi.x, hi.y])
+    })
 }
 
 /// Errors of [`drawing_job`].
@@ -248,13 +330,30 @@ pub fn drawing_job(
     template: &str,
 ) -> Result<String, JobError> {
     profile.expect_kind(crate::machine::Kind::Laser)?;
-    let bed = profile.bed.expect("laser profiles have a bed");
     let margin = profile.laser.map_or(0.0, |l| l.margin_mm);
-    // Half the tolerance for fitting the curve, half for flattening it.
-    let path = crate::geom::place(drawing, &bed, placement, margin, job.tolerance_mm / 2.0)?;
+    let (path, tolerance_mm) = placed(drawing, profile, placement, margin, job.tolerance_mm)?;
     let half = LaserJob {
-        tolerance_mm: job.tolerance_mm / 2.0,
+        tolerance_mm,
         ..job.clone()
     };
     Ok(laser_gcode(&path, profile, &half, template)?)
+}
+
+/// The drawing on the profile's bed, within `tolerance_mm` in all: half for fitting the curve,
+/// half (returned) for flattening it.
+pub(super) fn placed(
+    drawing: &crate::drawing::Drawing,
+    profile: &Profile,
+    placement: &crate::geom::Placement,
+    margin_mm: f64,
+    tolerance_mm: f64,
+) -> Result<(BezPath, f64), JobError> {
+    let bed = profile.bed.ok_or_else(|| {
+        GcodeError::Setting(format!("{}: the profile has no [bed]", profile.name))
+    })?;
+    let half = tolerance_mm / 2.0;
+    Ok((
+        crate::geom::place(drawing, &bed, placement, margin_mm, half)?,
+        half,
+    ))
 }

@@ -1,7 +1,10 @@
-//! Outputs for machines: GRBL laser G-code ([`gcode`]) with optional arcs ([`arcs`]),
-//! wire-bender sequences ([`wire`]), and embroidery stitch files ([`embroidery`]).
+//! Outputs for machines: GRBL laser G-code ([`gcode`]) with optional arcs ([`arcs`]), pen
+//! plotters' G-code ([`plotter`]) and HP-GL ([`hpgl`]), wire-bender sequences ([`wire`]), and
+//! embroidery stitch files ([`embroidery`]).
 
 pub mod arcs;
 pub mod embroidery;
 pub mod gcode;
+pub mod hpgl;
+pub mod plotter;
 pub mod wire;

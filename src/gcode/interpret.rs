@@ -1,7 +1,7 @@
 //! The modal state of a GRBL machine, turning parsed blocks into straight moves (arcs cut into
 //! chords as GRBL's `mc_arc` does), dwells and planner syncs.
 
-use super::parse::{Block, LineError};
+use super::parse::{AxisLetters, Block, LineError};
 use super::planner::Move;
 
 /// GRBL's N_ARC_CORRECTION: arc chords between exact recomputations of the radius vector.
@@ -155,6 +155,8 @@ pub struct MachineState {
     plane: Plane,
     /// `$12` arc tolerance, mm.
     arc_tolerance: f64,
+    /// The axes the build has: a word for another is error:20.
+    axes: AxisLetters,
     /// Every point a move went through, machine coordinates (offsets as this state began with
     /// them plus what the blocks set).
     pub bounds: Option<Extent>,
@@ -179,8 +181,17 @@ impl MachineState {
             coolant: false,
             plane: Plane::Xy,
             arc_tolerance,
+            axes: AxisLetters::default(),
             bounds: None,
             cut_bounds: None,
+        }
+    }
+
+    /// The parser state of a machine with `settings` (its `$12` and its axes).
+    pub fn for_machine(settings: &crate::machine::GrblSettings) -> Self {
+        MachineState {
+            axes: settings.axes,
+            ..MachineState::new(settings.arc_tolerance_mm)
         }
     }
 
@@ -193,6 +204,7 @@ impl MachineState {
     /// head's machine position).
     pub fn after_reset(&self, machine: [f64; 3]) -> MachineState {
         let mut fresh = MachineState::new(self.arc_tolerance);
+        fresh.axes = self.axes;
         fresh.systems = self.systems;
         fresh.place_at(machine);
         fresh
@@ -271,8 +283,9 @@ impl MachineState {
         let words = [b'X', b'Y', b'Z'].map(|l| b.get(l).map(|v| v * unit));
         let machine = self.machine_position();
         if b.g.contains(100) {
-            let l = b.get(b'L').unwrap_or(2.0);
-            // `check` let only P0 (the active system) to P6 through.
+            // GRBL reads L as a whole number; `check` let only L2 and L20 through.
+            let l = b.get(b'L').map_or(2.0, f64::trunc);
+            // `check` let only P0 (the active system, also when P is missing) to P6 through.
             let p = b.get(b'P').unwrap_or(0.0) as usize;
             let index = if p == 0 { self.system } else { p - 1 };
             self.reframe(|s| {
@@ -354,16 +367,55 @@ impl MachineState {
     }
 
     /// The checks of GRBL 1.1's `gc_execute_line` (grbl/gcode.c), in its order, so a line with
-    /// two faults gets the firmware's code: while the words are read, an unsupported command
-    /// (error:20), a second axis command (24) or a second command of one modal group (21); then
-    /// the line number (27), a missing feed in inverse time (22), G43.1's axis (37), G10's
-    /// words (28, 29, 26) and G92's axes (26), the feed of a feed move (22), an arc's geometry
-    /// in its plane (32, 33, 34, 35), and words nothing used (36). Value words are checked by
-    /// the parser (2, 25), negative values here (4).
+    /// two faults gets the firmware's code: while the words are read, in the line's order, an
+    /// unsupported command (error:20, or 23 for a fraction), a second axis command (24), a
+    /// second command of one modal group (21), a letter the build does not read (20: an axis it
+    /// lacks, A B C on the default three-axis build), a word given twice (25), a negative value
+    /// (4); then the line number (27), a missing feed in inverse time (22), G43.1's axis (37),
+    /// G10's words (26, 28, then 29 for a system beyond G59, then 20 for its L) and G92's axes
+    /// (26), the feed of a feed move (22), an arc's geometry in its plane (32, 33, 34, 35), and
+    /// words nothing used (36). The parser refuses bad syntax first (1, 2, 11).
     fn check(&self, b: &Block) -> Result<(), LineError> {
         let mut groups = [false; 16];
+        let mut m_groups = [false; 16];
         let mut axis_command = None;
-        for g in b.g.iter() {
+        let (mut g_codes, mut m_codes) = (b.g.iter(), b.m.iter());
+        // The firmware's word loop: each word judged in the line's order.
+        for word in b.order.iter() {
+            let at = |e: LineError| LineError {
+                column: word.column,
+                ..e
+            };
+            match word.letter {
+                b'G' => {
+                    let g = g_codes.next().expect("a code per G word");
+                    self.check_g(g, &mut groups, &mut axis_command)
+                        .map_err(at)?
+                }
+                b'M' => {
+                    let m = m_codes.next().expect("a code per M word");
+                    Self::check_m(m, &mut m_groups).map_err(at)?
+                }
+                letter => self
+                    .check_value_word(b, letter, word.repeated)
+                    .map_err(at)?,
+            }
+        }
+        if b.get(b'N').is_some_and(|n| n > MAX_LINE_NUMBER) {
+            return Err(Self::err(27, "line number over 9,999,999"));
+        }
+        self.check_block(b, axis_command)
+    }
+
+    /// A G word as the word loop judges it: supported (20, or 23 for a fraction after a known
+    /// whole part), one axis command (24), one per modal group (21).
+    fn check_g(
+        &self,
+        g: u16,
+        groups: &mut [bool; 16],
+        axis_command: &mut Option<u16>,
+    ) -> Result<(), LineError> {
+        {
             let (group, axis) = g_group(g).ok_or_else(|| match unsupported_g_code(g) {
                 23 => Self::err(
                     23,
@@ -385,14 +437,18 @@ impl MachineState {
                         "two commands in one block use the axis words",
                     ));
                 }
-                axis_command = Some(g);
+                *axis_command = Some(g);
             }
             if std::mem::replace(&mut groups[group as usize], true) {
                 return Err(Self::err(21, "two commands of one modal group"));
             }
         }
-        let mut m_groups = [false; 16];
-        for m in b.m.iter() {
+        Ok(())
+    }
+
+    /// An M word: no fraction (23), supported (20), one per modal group (21).
+    fn check_m(m: u16, m_groups: &mut [bool; 16]) -> Result<(), LineError> {
+        {
             // GRBL refuses any M code with a fraction before it looks the code up.
             if !m.is_multiple_of(10) {
                 return Err(Self::err(
@@ -410,16 +466,43 @@ impl MachineState {
                 return Err(Self::err(21, "two commands of one modal group"));
             }
         }
-        if let Some(&letter) = b"FNPTS"
-            .iter()
-            .find(|&&l| b.get(l).is_some_and(|v| v < 0.0))
-        {
+        Ok(())
+    }
+
+    /// Any other word: a letter the build reads (20: an axis it lacks, or no such word), not
+    /// given twice (25), and not negative where it may not be (4).
+    fn check_value_word(&self, b: &Block, letter: u8, repeated: bool) -> Result<(), LineError> {
+        let known = match letter {
+            b'A'..=b'C' => self.axes.has(letter),
+            _ => super::parse::word_slot(letter).is_some(),
+        };
+        if !known && (b'A'..=b'C').contains(&letter) {
+            return Err(Self::err(
+                20,
+                format!(
+                    "{}: the machine has no {} axis (its GRBL build has {})",
+                    letter as char, letter as char, self.axes
+                ),
+            ));
+        }
+        if !known {
+            return Err(Self::err(
+                20,
+                format!("{} is not a word GRBL knows", letter as char),
+            ));
+        }
+        if repeated {
+            return Err(Self::err(25, format!("{} appears twice", letter as char)));
+        }
+        if b"FNPTS".contains(&letter) && b.get(letter).is_some_and(|v| v < 0.0) {
             return Err(Self::err(4, format!("{} is negative", letter as char)));
         }
-        if b.get(b'N').is_some_and(|n| n > MAX_LINE_NUMBER) {
-            return Err(Self::err(27, "line number over 9,999,999"));
-        }
-        let axes = b.has_axis();
+        Ok(())
+    }
+
+    /// The checks after the word loop, in `gc_execute_line`'s order (see [`Self::check`]).
+    fn check_block(&self, b: &Block, axis_command: Option<u16>) -> Result<(), LineError> {
+        let axes = b.has_axis() || [b'A', b'B', b'C'].iter().any(|&l| b.get(l).is_some());
         let motion_code =
             b.g.iter()
                 .find(|&g| matches!(g, 0 | 10 | 20 | 30 | 382..=385));
@@ -445,19 +528,29 @@ impl MachineState {
                 return Err(Self::err(37, "G43.1 needs a Z word and no other axis"));
             }
         }
+        // G10 as the firmware checks it: axis words, then L and P (only both missing is 28),
+        // then P's whole part (P0 to P6: no system beyond G59), then L's (L2 without R, or L20).
         if b.g.contains(100) {
-            let (Some(l), Some(p)) = (b.get(b'L'), b.get(b'P')) else {
-                return Err(Self::err(28, "G10 needs L and P words"));
-            };
-            if l == 2.0 || l == 20.0 {
-                if p > 6.0 || p.fract() != 0.0 {
-                    return Err(Self::err(29, "G10: no such coordinate system (P0 to P6)"));
-                }
-            } else {
-                return Err(Self::err(20, "G10 takes L2 or L20 only"));
-            }
             if !axes {
                 return Err(Self::err(26, "G10 needs axis words"));
+            }
+            let (l, p) = (b.get(b'L'), b.get(b'P'));
+            if l.is_none() && p.is_none() {
+                return Err(Self::err(28, "G10 needs L and P words"));
+            }
+            if p.unwrap_or(0.0).trunc() > 6.0 {
+                return Err(Self::err(
+                    29,
+                    "G10: no such coordinate system (P0 to P6, G54 to G59)",
+                ));
+            }
+            match l.map(f64::trunc) {
+                Some(20.0) => {}
+                Some(2.0) if b.get(b'R').is_some() => {
+                    return Err(Self::err(20, "G10 L2 takes no R word"));
+                }
+                Some(2.0) => {}
+                _ => return Err(Self::err(20, "G10 takes L2 or L20 only")),
             }
         }
         if (b.g.contains(920)) && !axes {
@@ -481,7 +574,7 @@ impl MachineState {
         let uses_axes = moving || axis_command.is_some();
         let used = |letter: u8| match letter {
             b'F' | b'S' | b'T' | b'N' => true,
-            b'X' | b'Y' | b'Z' => uses_axes,
+            b'X' | b'Y' | b'Z' | b'A' | b'B' | b'C' => uses_axes,
             b'I' | b'J' | b'K' | b'R' => arc,
             b'P' => b.g.contains(40) || b.g.contains(100),
             b'L' => b.g.contains(100),

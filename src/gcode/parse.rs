@@ -4,7 +4,9 @@
 //! Spaces are ignored, letters are case-insensitive, `( … )` and `;` comments are dropped, a
 //! leading `/` marks block delete, `$` lines are system commands passed through whole. Numbers
 //! are `[+-]digits[.digits]` (no exponents, as GRBL reads them). One word per letter, except G
-//! and M (one per modal group, checked by the interpreter).
+//! and M (one per modal group, checked by the interpreter). A letter GRBL does not know, or a
+//! word given twice, is kept in the block's word order for the interpreter to refuse where the
+//! firmware's word loop would (after the faults of the words before it).
 
 use nom::IResult;
 use nom::Parser;
@@ -16,6 +18,8 @@ use nom::combinator::opt;
 pub const MAX_LINE: usize = 79;
 /// Most G or M words one block may carry (one per modal group).
 pub const MAX_CODES: usize = 6;
+/// Most words a line of [`MAX_LINE`] characters can hold (two characters each).
+const MAX_WORDS: usize = MAX_LINE / 2 + 1;
 
 /// Why a line is rejected, with the GRBL error code it would get.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -45,8 +49,62 @@ pub struct Block {
     pub block_delete: bool,
     pub g: Codes,
     pub m: Codes,
-    /// Values of the other words, indexed by [`word_slot`].
+    /// Values of the other words, indexed by [`word_slot`] (the first of a repeated word).
     pub values: [Option<f64>; SLOTS],
+    /// Every word's letter, in the line's order.
+    pub order: WordOrder,
+}
+
+/// A block's words in order: letter, column, and whether the letter came before.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WordOrder {
+    len: u8,
+    words: [(u8, u16); MAX_WORDS],
+    repeated: u64,
+}
+
+impl Default for WordOrder {
+    fn default() -> Self {
+        WordOrder {
+            len: 0,
+            words: [(0, 0); MAX_WORDS],
+            repeated: 0,
+        }
+    }
+}
+
+/// One word as written: its (uppercase) letter and column, and whether it repeats a letter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Word {
+    pub letter: u8,
+    pub column: usize,
+    pub repeated: bool,
+}
+
+impl WordOrder {
+    pub fn iter(&self) -> impl Iterator<Item = Word> + '_ {
+        self.words[..self.len as usize]
+            .iter()
+            .enumerate()
+            .map(|(i, &(letter, column))| Word {
+                letter,
+                column: usize::from(column),
+                repeated: self.repeated & (1 << i) != 0,
+            })
+    }
+
+    fn push(&mut self, letter: u8, column: usize, repeated: bool) -> bool {
+        let i = self.len as usize;
+        if i >= MAX_WORDS {
+            return false;
+        }
+        self.words[i] = (letter, column.min(usize::from(u16::MAX)) as u16);
+        if repeated {
+            self.repeated |= 1 << i;
+        }
+        self.len += 1;
+        true
+    }
 }
 
 /// Up to [`MAX_CODES`] G or M codes, in tenths.
@@ -80,9 +138,74 @@ impl Codes {
     }
 }
 
-/// The value words GRBL knows besides G and M.
-pub const WORDS: &[u8; 15] = b"FSTNXYZIJKRPLAB";
-const SLOTS: usize = 15;
+/// The value words GRBL knows besides G and M (A, B and C only on a build with those axes).
+pub const WORDS: &[u8; 16] = b"FSTNXYZIJKRPLABC";
+const SLOTS: usize = 16;
+
+/// The axes a GRBL build has beyond X, Y and Z (A, B, C: a 4- or 5-axis build such as a
+/// 3-D wire bender's): its parser refuses a word for an axis it lacks (error:20), as it
+/// refuses any letter it does not know.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AxisLetters {
+    /// Bit 0: A, 1: B, 2: C.
+    extra: u8,
+}
+
+impl AxisLetters {
+    /// Whether the build reads `letter` as a word (X, Y, Z always; A, B, C when it has them).
+    pub fn has(self, letter: u8) -> bool {
+        match letter {
+            b'X' | b'Y' | b'Z' => true,
+            b'A'..=b'C' => self.extra & (1 << (letter - b'A')) != 0,
+            _ => false,
+        }
+    }
+}
+
+impl std::fmt::Display for AxisLetters {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("XYZ")?;
+        for letter in [b'A', b'B', b'C'] {
+            if self.has(letter) {
+                write!(f, "{}", letter as char)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl std::str::FromStr for AxisLetters {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        let rest = text.strip_prefix("XYZ").ok_or_else(|| {
+            format!("{text:?}: the axes are \"XYZ\" and then any of A, B, C (\"XYZA\")")
+        })?;
+        let mut axes = AxisLetters::default();
+        for c in rest.bytes() {
+            if !(b'A'..=b'C').contains(&c) || axes.has(c) {
+                return Err(format!(
+                    "{text:?}: after XYZ only A, B and C, each once (\"XYZA\")"
+                ));
+            }
+            axes.extra |= 1 << (c - b'A');
+        }
+        Ok(axes)
+    }
+}
+
+impl serde::Serialize for AxisLetters {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.to_string())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for AxisLetters {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
+    }
+}
 
 /// Index of a value word's letter in [`Block::values`] (uppercase letters only).
 pub const fn word_slot(letter: u8) -> Option<usize> {
@@ -242,21 +365,15 @@ pub fn parse_line(text: &str) -> Result<Line, LineError> {
                     return Err(err(col, 21, "too many commands in one block"));
                 }
             }
-            _ => match word_slot(letter) {
-                Some(slot) => {
-                    if block.values[slot].is_some() {
-                        return Err(err(col, 25, format!("{} appears twice", letter as char)));
-                    }
-                    block.values[slot] = Some(value);
-                }
-                None => {
-                    return Err(err(
-                        col,
-                        20,
-                        format!("{} is not a word GRBL knows", letter as char),
-                    ));
-                }
-            },
+            _ => {}
+        }
+        let slot = word_slot(letter);
+        let repeated = slot.is_some_and(|i| block.values[i].is_some());
+        if let Some(i) = slot.filter(|_| !repeated) {
+            block.values[i] = Some(value);
+        }
+        if !block.order.push(letter, col, repeated) {
+            return Err(err(col, 11, "too many words in one line"));
         }
         rest = after;
     }

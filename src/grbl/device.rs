@@ -128,6 +128,8 @@ pub struct Record {
     pub laser_on_seconds: f64,
     /// Seconds (device time) the axes spent moving: the job's machine time.
     pub motion_seconds: f64,
+    /// Seconds (device time) spent in `G4` dwells.
+    pub dwell_seconds: f64,
     /// Status reports sent.
     pub reports: usize,
 }
@@ -219,7 +221,7 @@ impl Device {
         let settings = Self::settings_from(&config);
         let rx_capacity = config.settings.rx_buffer_bytes;
         let mut d = Device {
-            parser: MachineState::new(config.settings.arc_tolerance_mm),
+            parser: MachineState::for_machine(&config.settings),
             motion: Motion::new(
                 Limits::from_grbl(&config.settings),
                 config.settings.stepper_idle_lock_ms,
@@ -515,6 +517,7 @@ impl Device {
         if self.dwell_left > 0.0 {
             let d = self.dwell_left.min(t);
             self.dwell_left -= d;
+            self.record.dwell_seconds += d;
             t -= d;
         }
         while t > 0.0 {
@@ -911,6 +914,20 @@ impl Device {
             Ok(_) => return Err(16),
             Err(e) => return Err(e.code),
         };
+        // The word loop first, as for any line: a letter GRBL does not read, a word twice.
+        for word in block.order.iter() {
+            let known = matches!(word.letter, b'G' | b'M')
+                || crate::gcode::parse::word_slot(word.letter).is_some();
+            if !known
+                || (matches!(word.letter, b'A'..=b'C')
+                    && !self.config.settings.axes.has(word.letter))
+            {
+                return Err(20);
+            }
+            if word.repeated {
+                return Err(25);
+            }
+        }
         let allowed_g = |g: u16| matches!(g, 200 | 210 | 900 | 910 | 530);
         let allowed_word = |l: u8| matches!(l, b'X' | b'Y' | b'Z' | b'F');
         if !block.m.is_empty()

@@ -93,7 +93,7 @@ impl Job {
     ) -> Result<Job, JobError> {
         let name = file.display().to_string();
         let mut sent = Vec::new();
-        let mut state = MachineState::new(settings.arc_tolerance_mm);
+        let mut state = MachineState::for_machine(settings);
         let limits = Limits::from_grbl(settings);
         let mut actions = Vec::new();
         let mut uses_laser = false;
@@ -213,7 +213,7 @@ impl Job {
     /// the earlier lines left (units, distance mode, feed, laser mode and power) and moves to
     /// where line `index` starts with the laser off.
     pub fn resume_from(&self, index: usize, settings: &GrblSettings) -> Job {
-        let mut state = MachineState::new(settings.arc_tolerance_mm);
+        let mut state = MachineState::for_machine(settings);
         let mut actions = Vec::new();
         for l in &self.lines[..index.min(self.lines.len())] {
             if let Ok(Line::Block(b)) = parse_line(&l.text) {

@@ -813,7 +813,7 @@ impl Worker {
     async fn modal_state(&mut self, driver: &mut Driver<'_>) -> Result<MachineState, String> {
         let machine = self.machine_position(driver)?;
         let modes = driver.command("$G").await.map_err(|e| e.to_string())?;
-        let mut state = MachineState::new(self.settings.arc_tolerance_mm);
+        let mut state = MachineState::for_machine(&self.settings);
         let words = modes
             .iter()
             .find_map(|r| match r {
@@ -878,7 +878,7 @@ impl Worker {
             let machine = driver
                 .ready_for_job(
                     &self.settings,
-                    run.job.uses_laser,
+                    run.plan.laser_mode,
                     &self.version,
                     &mut |e| forward(JobEvent::Driver(e)),
                 )

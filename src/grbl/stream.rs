@@ -200,6 +200,11 @@ pub enum StreamError {
          laser on; set $32=1 or pass --allow-no-laser-mode"
     )]
     NoLaserMode,
+    #[error(
+        "laser mode is on on the machine ($32=1): GRBL would cut the spindle output that \
+         holds the pen on every G0; set $32=0 for this plotter"
+    )]
+    LaserModeOn,
     #[error("`{command}` failed: error:{code} ({})", error_meaning(*.code))]
     Command { command: String, code: u8 },
     #[error("check mode found {} line(s) GRBL refuses: {}", .0.len(), .0.iter().map(|f| f.to_string()).collect::<Vec<_>>().join("; "))]
@@ -213,6 +218,33 @@ pub enum StreamError {
     Stopped(Stop),
 }
 
+/// What a job needs of the machine's laser mode (`$32`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum LaserModeNeed {
+    /// A laser job: without laser mode GRBL stops at every corner with the laser on.
+    On,
+    /// A pen on the spindle output (a servo or a solenoid): laser mode would cut it on G0.
+    Off,
+    /// Neither (a bender, a Z pen).
+    #[default]
+    Either,
+}
+
+impl LaserModeNeed {
+    /// What `job` on `profile` needs.
+    pub fn of(profile: &crate::machine::Profile, job: &super::job::Job) -> Self {
+        use crate::machine::{Kind, PenMode};
+        match profile.kind {
+            Kind::Laser if job.uses_laser => LaserModeNeed::On,
+            Kind::Plotter => match profile.plotter.and_then(|p| p.pen).map(|p| p.mode) {
+                Some(PenMode::Servo | PenMode::Spindle) => LaserModeNeed::Off,
+                _ => LaserModeNeed::Either,
+            },
+            _ => LaserModeNeed::Either,
+        }
+    }
+}
+
 /// How a checked job runs once the controller is found.
 #[derive(Debug, Clone, Default)]
 pub struct JobPlan {
@@ -220,6 +252,8 @@ pub struct JobPlan {
     pub from_line: Option<usize>,
     /// The bed the job must stay on, with the machine's work offset added.
     pub bed: Option<Bed>,
+    /// Checked against the machine's `$32` before the first line.
+    pub laser_mode: LaserModeNeed,
 }
 
 /// The driver on one link.
@@ -392,11 +426,11 @@ impl<'a> Driver<'a> {
     pub async fn connect(
         &mut self,
         profile: &GrblSettings,
-        laser_job: bool,
+        laser_mode: LaserModeNeed,
         events: &mut dyn FnMut(Event),
     ) -> Result<Machine, StreamError> {
         let version = self.hello().await?;
-        self.ready_for_job(profile, laser_job, &version, events)
+        self.ready_for_job(profile, laser_mode, &version, events)
             .await
     }
 
@@ -426,12 +460,12 @@ impl<'a> Driver<'a> {
     }
 
     /// A controller found (its banner or version known) made ready for a job: idle (or
-    /// unlocked when asked), its `$$`, version and work offset read, laser mode checked for a
-    /// laser job. The studio calls this before each job on its open connection.
+    /// unlocked when asked), its `$$`, version and work offset read, laser mode checked as the
+    /// job needs it. The studio calls this before each job on its open connection.
     pub async fn ready_for_job(
         &mut self,
         profile: &GrblSettings,
-        laser_job: bool,
+        laser_mode: LaserModeNeed,
         version: &str,
         events: &mut dyn FnMut(Event),
     ) -> Result<Machine, StreamError> {
@@ -451,8 +485,16 @@ impl<'a> Driver<'a> {
             other => return Err(StreamError::Busy(other)),
         }
         let machine = self.identify(profile, version, events).await?;
-        if laser_job && !machine.settings.laser_mode && !self.options.allow_no_laser_mode {
-            return Err(StreamError::NoLaserMode);
+        match laser_mode {
+            LaserModeNeed::On
+                if !machine.settings.laser_mode && !self.options.allow_no_laser_mode =>
+            {
+                return Err(StreamError::NoLaserMode);
+            }
+            LaserModeNeed::Off if machine.settings.laser_mode => {
+                return Err(StreamError::LaserModeOn);
+            }
+            _ => {}
         }
         Ok(machine)
     }

@@ -1,11 +1,14 @@
 //! Machine profiles: what each kind of machine can do, read from `machines/*.toml`.
 //!
-//! One schema for all kinds (`kind = "laser" | "embroidery" | "wire"`); each kind requires its
-//! own table (`[grbl]` and `[laser]` with a `[bed]` for lasers, `[embroidery]`, `[wire]`).
+//! One schema for all kinds (`kind = "laser" | "plotter" | "embroidery" | "wire"`); each kind
+//! requires its own table (`[grbl]` and `[laser]` with a `[bed]` for lasers; `[plotter]` with a
+//! `[bed]` and either `[grbl]` and `[plotter.pen]` or `[plotter.hpgl]` for pen plotters and
+//! cutters; `[embroidery]`; `[wire]`).
 //! Every missing, unknown or out-of-range field is an error naming the file and the field.
 //! The profiles in `machines/` are compiled in, so `--machine NAME` works from anywhere;
 //! `--machine path/to/file.toml` reads any other.
 
+pub mod paper;
 pub mod radius;
 mod validate;
 
@@ -38,6 +41,7 @@ pub enum ProfileError {
 #[serde(rename_all = "lowercase")]
 pub enum Kind {
     Laser,
+    Plotter,
     Embroidery,
     Wire,
 }
@@ -46,6 +50,7 @@ impl std::fmt::Display for Kind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             Kind::Laser => "laser",
+            Kind::Plotter => "plotter",
             Kind::Embroidery => "embroidery",
             Kind::Wire => "wire",
         })
@@ -84,11 +89,15 @@ pub struct Profile {
     pub bed: Option<Bed>,
     pub grbl: Option<GrblSettings>,
     pub laser: Option<LaserSettings>,
+    pub plotter: Option<PlotterSettings>,
     pub embroidery: Option<EmbroiderySettings>,
     pub wire: Option<WireSettings>,
+    /// A plotter's travel (its `[bed]` as written) once its bed is the paper.
+    #[serde(skip)]
+    pub travel: Option<[f64; 2]>,
 }
 
-/// A laser's work area.
+/// A laser's work area; a plotter's paper once loaded (see [`PlotterSettings::paper`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Bed {
@@ -145,6 +154,10 @@ pub struct GrblSettings {
     /// alarm-locked until homed or unlocked).
     #[serde(default)]
     pub homing: bool,
+    /// The axes the controller's build has (`"XYZ"`, the default; `"XYZA"` for a 4-axis
+    /// build): a word for any other axis is refused, as the firmware refuses it (error:20).
+    #[serde(default)]
+    pub axes: crate::gcode::parse::AxisLetters,
 }
 
 fn default_rx_buffer() -> usize {
@@ -177,6 +190,78 @@ pub struct LaserSettings {
     pub margin_mm: f64,
     /// Where the head goes when the job ends, machine mm.
     pub park_mm: [f64; 2],
+}
+
+/// A pen plotter or a cutter: GRBL with a pen lift (`[grbl]` and `[plotter.pen]`), or an
+/// HP-GL plotter (`[plotter.hpgl]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlotterSettings {
+    /// The sheet the pen draws on, its corner at the bed's origin: `A4`, `A3`, `letter`
+    /// (landscape), or with `-portrait`. Once loaded, the profile's bed is this sheet, so
+    /// every check that keeps a laser on its bed keeps the pen on the paper.
+    pub paper: paper::Paper,
+    /// Feed with the pen down, mm/min.
+    pub draw_feed_mm_min: f64,
+    /// Feed with the pen up, mm/min (a GRBL plotter's G0 runs at `$110`/`$111`, so this
+    /// only shapes an HP-GL plotter's travel).
+    pub travel_feed_mm_min: f64,
+    /// The pen's line width, mm: the stroke of an SVG at size.
+    pub pen_width_mm: f64,
+    /// Distance kept from the paper's edges when placing a drawing by default.
+    pub margin_mm: f64,
+    /// Where the pen goes, up, when the job ends (mm from the paper's origin corner).
+    pub park_mm: [f64; 2],
+    #[serde(default)]
+    pub pen: Option<PenLift>,
+    #[serde(default)]
+    pub hpgl: Option<HpglSettings>,
+}
+
+/// How a GRBL plotter lifts its pen.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PenMode {
+    /// A hobby servo on the spindle PWM: `M3 S<up>` / `M3 S<down>`, then a settle dwell.
+    /// Needs laser mode off (`$32=0`): in laser mode GRBL cuts the PWM on every G0.
+    Servo,
+    /// A Z axis: `G0 Z<up>` / `G1 Z<down> F<z_feed>`.
+    Z,
+    /// A solenoid on the spindle enable: `M3` down, `M5` up, then a settle dwell.
+    Spindle,
+}
+
+/// A GRBL plotter's pen lift.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PenLift {
+    pub mode: PenMode,
+    /// Pen up: the S value (servo) or the Z height, mm (z); unused for spindle.
+    #[serde(default)]
+    pub up: f64,
+    /// Pen down: the S value (servo) or the Z height, mm (z); unused for spindle.
+    #[serde(default)]
+    pub down: f64,
+    /// Dwell after each pen move, seconds (servo and spindle: the pen's travel time).
+    #[serde(default)]
+    pub settle_s: f64,
+    /// Feed lowering the pen (z), mm/min.
+    #[serde(default)]
+    pub z_feed_mm_min: Option<f64>,
+}
+
+/// An HP-GL plotter or cutter (Roland DXY, Graphtec class).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HpglSettings {
+    /// Plotter units per mm (40: 0.025 mm each).
+    pub units_per_mm: f64,
+    /// The pen carriage's acceleration, mm/s², for the time model.
+    pub acceleration_mm_s2: f64,
+    /// Seconds per pen lift or drop.
+    pub pen_switch_s: f64,
+    /// Serial speed, for the transfer time.
+    pub baud: u32,
 }
 
 /// An embroidery hoop.
@@ -279,6 +364,18 @@ const BUILTIN: &[(&str, &str)] = &[
     ),
     ("xtool-d1", include_str!("../../machines/xtool-d1.toml")),
     (
+        "grbl-servo-plotter",
+        include_str!("../../machines/grbl-servo-plotter.toml"),
+    ),
+    (
+        "grbl-z-plotter",
+        include_str!("../../machines/grbl-z-plotter.toml"),
+    ),
+    (
+        "hpgl-plotter",
+        include_str!("../../machines/hpgl-plotter.toml"),
+    ),
+    (
         "brother-se600",
         include_str!("../../machines/brother-se600.toml"),
     ),
@@ -320,7 +417,63 @@ impl Profile {
                 field,
                 message,
             })?;
+        if let Some(p) = profile.plotter {
+            let paper = p.paper;
+            return profile
+                .on_paper(paper)
+                .map_err(|message| ProfileError::Field {
+                    path: path.to_path_buf(),
+                    field: "plotter.paper".into(),
+                    message,
+                });
+        }
         Ok(profile)
+    }
+
+    /// A plotter profile whose bed is `paper`, its corner at the machine's origin: refused when
+    /// the sheet is larger than the machine's travel (its `[bed]`) or leaves the park position
+    /// off the sheet.
+    pub fn on_paper(mut self, paper: paper::Paper) -> Result<Profile, String> {
+        let Some(mut plotter) = self.plotter else {
+            return Err(format!("{} is not a plotter", self.name));
+        };
+        let travel = self.travel_mm();
+        let [w, h] = paper.size_mm();
+        if w > travel[0] + 1e-9 || h > travel[1] + 1e-9 {
+            return Err(format!(
+                "{paper} ({w} x {h} mm) is larger than the machine's {} x {} mm travel",
+                travel[0], travel[1]
+            ));
+        }
+        let [px, py] = plotter.park_mm;
+        if px > w || py > h {
+            return Err(format!(
+                "the park position {px},{py} lies off {paper} ({w} x {h} mm)"
+            ));
+        }
+        plotter.paper = paper;
+        self.plotter = Some(plotter);
+        self.travel = Some(travel);
+        let bed = self.bed.as_mut().expect("plotter profiles have a bed");
+        bed.width_mm = w;
+        bed.height_mm = h;
+        Ok(self)
+    }
+
+    /// The profile as its file gives it: a plotter's bed back to the machine's travel.
+    pub fn as_written(&self) -> Profile {
+        let mut p = self.clone();
+        if let (Some(bed), Some([w, h])) = (p.bed.as_mut(), p.travel.take()) {
+            bed.width_mm = w;
+            bed.height_mm = h;
+        }
+        p
+    }
+
+    /// The machine's reach: its `[bed]` as written (a plotter's bed is its paper once loaded).
+    pub fn travel_mm(&self) -> [f64; 2] {
+        self.travel
+            .unwrap_or_else(|| self.bed.map_or([0.0, 0.0], |b| [b.width_mm, b.height_mm]))
     }
 
     /// Reads a profile file.
@@ -384,6 +537,21 @@ impl Profile {
                 format!(
                     "bed {}×{} mm, {} mm/min max",
                     bed.width_mm, bed.height_mm, g.max_rate_mm_min.x
+                )
+            }
+            Kind::Plotter => {
+                let p = self.plotter.expect("validated");
+                let lift: String = match (p.pen, p.hpgl) {
+                    (Some(pen), _) => match pen.mode {
+                        PenMode::Servo => "GRBL, servo pen".into(),
+                        PenMode::Z => "GRBL, Z-axis pen".into(),
+                        PenMode::Spindle => "GRBL, solenoid pen".into(),
+                    },
+                    _ => "HP-GL".into(),
+                };
+                format!(
+                    "{} paper, {} mm/min drawing, {lift}",
+                    p.paper, p.draw_feed_mm_min
                 )
             }
             Kind::Embroidery => {

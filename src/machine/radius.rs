@@ -26,10 +26,12 @@ const SATIN_CLEARANCE_MM: f64 = 1.0;
 /// must stay within the export's chord tolerance (`tolerance_mm` shared by
 /// [`crate::export::wire::CHORD_SHARE`]) and turn no more than its pin's largest bend; for
 /// satin, the inner rail must not fold (half the width and a clearance); for running stitch, a
-/// stitch must not cut a bend by more than a thread's width. A laser follows any curve: 0.
+/// stitch must not cut a bend by more than a thread's width. A laser or a pen follows any
+/// curve: 0.
 pub fn min_radius_mm(profile: &Profile, stitch: Stitch, tolerance_mm: f64) -> f64 {
     match profile.kind {
-        Kind::Laser => 0.0,
+        // A laser follows any curve, and so does a pen.
+        Kind::Laser | Kind::Plotter => 0.0,
         Kind::Wire => {
             let w = profile.wire.as_ref().expect("wire profiles have [wire]");
             let f = w.min_feed_mm;

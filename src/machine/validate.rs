@@ -1,6 +1,6 @@
 //! Range and presence checks that serde cannot express; each failure names its field.
 
-use super::{Axes, Kind, Profile};
+use super::{Axes, Kind, PenMode, Profile};
 
 type Check = Result<(), (String, String)>;
 
@@ -38,11 +38,15 @@ fn axes(field: &str, a: &Axes) -> Check {
     positive(&format!("{field}.z"), a.z)
 }
 
-fn axis_letter(field: &str, s: &str) -> Check {
-    if matches!(s, "X" | "Y" | "Z" | "A" | "B" | "C") {
-        Ok(())
-    } else {
-        fail(field, format!("must be one of X Y Z A B C, got {s:?}"))
+/// An axis letter the controller's build has (`grbl.axes`).
+fn axis_letter(field: &str, s: &str, build: crate::gcode::parse::AxisLetters) -> Check {
+    match s.as_bytes() {
+        [letter] if build.has(*letter) => Ok(()),
+        [b'A'..=b'C'] => fail(
+            field,
+            format!("{s} is not an axis of this GRBL build (grbl.axes = \"{build}\")"),
+        ),
+        _ => fail(field, format!("must be one of X Y Z A B C, got {s:?}")),
     }
 }
 
@@ -99,6 +103,7 @@ impl Profile {
                 within("laser.park_mm[0]", l.park_mm[0], 0.0, bed.width_mm)?;
                 within("laser.park_mm[1]", l.park_mm[1], 0.0, bed.height_mm)?;
             }
+            Kind::Plotter => self.validate_plotter()?,
             Kind::Embroidery => {
                 let e = required("embroidery", self.kind, &self.embroidery)?;
                 if e.hoops.is_empty() {
@@ -144,14 +149,15 @@ impl Profile {
                 non_negative("wire.lead_in_mm", w.lead_in_mm)?;
                 non_negative("wire.lead_out_mm", w.lead_out_mm)?;
                 if let Some(a) = &w.axes {
-                    if self.grbl.is_none() {
+                    let Some(g) = &self.grbl else {
                         return fail("wire.axes", "a GRBL axis mapping needs a [grbl] table");
-                    }
-                    axis_letter("wire.axes.feed", &a.feed)?;
-                    axis_letter("wire.axes.bend", &a.bend)?;
-                    axis_letter("wire.axes.retract", &a.retract)?;
+                    };
+                    let build = g.axes;
+                    axis_letter("wire.axes.feed", &a.feed, build)?;
+                    axis_letter("wire.axes.bend", &a.bend, build)?;
+                    axis_letter("wire.axes.retract", &a.retract, build)?;
                     if let Some(r) = &a.rotate {
-                        axis_letter("wire.axes.rotate", r)?;
+                        axis_letter("wire.axes.rotate", r, build)?;
                     }
                     if let Some(k) = a.bend_mm_per_deg {
                         positive("wire.axes.bend_mm_per_deg", k)?;
@@ -161,5 +167,74 @@ impl Profile {
             }
         }
         Ok(())
+    }
+
+    /// A plotter: its paper and feeds, and exactly one way to drive it — a GRBL pen lift or
+    /// HP-GL.
+    fn validate_plotter(&self) -> Check {
+        required("bed", self.kind, &self.bed)?;
+        let p = required("plotter", self.kind, &self.plotter)?;
+        positive("plotter.draw_feed_mm_min", p.draw_feed_mm_min)?;
+        positive("plotter.travel_feed_mm_min", p.travel_feed_mm_min)?;
+        within("plotter.pen_width_mm", p.pen_width_mm, 0.01, 10.0)?;
+        non_negative("plotter.margin_mm", p.margin_mm)?;
+        non_negative("plotter.park_mm[0]", p.park_mm[0])?;
+        non_negative("plotter.park_mm[1]", p.park_mm[1])?;
+        match (&p.pen, &p.hpgl) {
+            (Some(_), Some(_)) => fail(
+                "plotter.hpgl",
+                "a plotter takes either [plotter.pen] (GRBL) or [plotter.hpgl], not both",
+            ),
+            (None, None) => fail(
+                "plotter.pen",
+                "missing: a plotter needs [plotter.pen] (GRBL) or [plotter.hpgl]",
+            ),
+            (Some(pen), None) => {
+                let Some(g) = &self.grbl else {
+                    return fail("grbl", "missing: a GRBL plotter ([plotter.pen]) needs it");
+                };
+                non_negative("plotter.pen.settle_s", pen.settle_s)?;
+                match pen.mode {
+                    PenMode::Servo | PenMode::Spindle if g.laser_mode => fail(
+                        "grbl.laser_mode",
+                        "must be false for a pen on the spindle output: in laser mode GRBL \
+                         cuts that output on every G0, and the pen would drop or lift ($32=0)",
+                    ),
+                    PenMode::Servo => {
+                        within("plotter.pen.up", pen.up, g.spindle_min, g.spindle_max)?;
+                        within("plotter.pen.down", pen.down, g.spindle_min, g.spindle_max)?;
+                        if pen.up == pen.down {
+                            return fail("plotter.pen.down", "must differ from plotter.pen.up");
+                        }
+                        Ok(())
+                    }
+                    PenMode::Z => {
+                        let feed = pen.z_feed_mm_min.ok_or_else(|| {
+                            (
+                                "plotter.pen.z_feed_mm_min".to_string(),
+                                "missing: a Z pen lift needs it".to_string(),
+                            )
+                        })?;
+                        positive("plotter.pen.z_feed_mm_min", feed)?;
+                        within("plotter.pen.up", pen.up, -1000.0, 1000.0)?;
+                        within("plotter.pen.down", pen.down, -1000.0, 1000.0)?;
+                        if pen.up <= pen.down {
+                            return fail("plotter.pen.up", "must lie above plotter.pen.down");
+                        }
+                        Ok(())
+                    }
+                    PenMode::Spindle => Ok(()),
+                }
+            }
+            (None, Some(h)) => {
+                within("plotter.hpgl.units_per_mm", h.units_per_mm, 1.0, 1000.0)?;
+                positive("plotter.hpgl.acceleration_mm_s2", h.acceleration_mm_s2)?;
+                non_negative("plotter.hpgl.pen_switch_s", h.pen_switch_s)?;
+                if h.baud == 0 {
+                    return fail("plotter.hpgl.baud", "must be positive");
+                }
+                Ok(())
+            }
+        }
     }
 }

@@ -25,12 +25,22 @@ fn collect(stream: impl Read + Send + 'static) -> Arc<Mutex<String>> {
     text
 }
 
-/// Runs `sld ARGS`, asserts it succeeded (its stderr as the message) and returns its stdout.
-pub fn sld_stdout(args: &[&str]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_sld"))
+/// Runs `sld ARGS` to its end, whatever it returns.
+pub fn sld(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sld"))
         .args(args)
         .output()
-        .expect("sld runs");
+        .expect("sld runs")
+}
+
+/// A process's output as text.
+pub fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+/// Runs `sld ARGS`, asserts it succeeded (its stderr as the message) and returns its stdout.
+pub fn sld_stdout(args: &[&str]) -> String {
+    let out = sld(args);
     assert!(
         out.status.success(),
         "sld {}: {}",

@@ -1,6 +1,7 @@
 //! The machine view and exports: a drawing placed on a profile's machine by the same code as
-//! `sld export` and `sld estimate` (the laser path on the bed with its estimate, the stitches in
-//! the hoop, the rebuilt wire over the drawing), and any export as `sld export`'s own bytes.
+//! `sld export` and `sld estimate` (the laser's or the pen's path on the bed or paper with its
+//! estimate, the stitches in the hoop, the rebuilt wire over the drawing), and any export as
+//! `sld export`'s own bytes.
 
 use axum::Json;
 use axum::extract::State;
@@ -10,15 +11,14 @@ use clap::Parser as _;
 use serde::Deserialize;
 use serde_json::json;
 use sld::drawing::Drawing;
-use sld::gcode::interpret::{Action, MachineState};
-use sld::gcode::parse::{Line, parse_line};
 use sld::machine::{Kind, Profile};
 
 use super::draw::{self, option_args};
 use super::{Failure, Shared};
 
-/// Options of `sld export` for placement and the laser the page may set; none names a file.
-pub const LASER_OPTIONS: [&str; 11] = [
+/// Options of `sld export` for placement and the laser (or a plotter's pen) the page may set;
+/// none names a file.
+pub const LASER_OPTIONS: [&str; 12] = [
     "width-mm",
     "height-mm",
     "at",
@@ -30,6 +30,7 @@ pub const LASER_OPTIONS: [&str; 11] = [
     "z-step",
     "tolerance",
     "arcs",
+    "paper",
 ];
 
 /// Options of `sld export` a wire bender's job takes: its size and tolerance, `--force` and
@@ -87,6 +88,7 @@ pub async fn machines() -> Json<serde_json::Value> {
                 "homing": p.grbl.is_some_and(|g| g.homing),
                 "spindle_max": p.grbl.map(|g| g.spindle_max),
                 "laser": p.laser.map(|l| json!({ "feed_mm_min": l.feed_mm_min, "power_percent": l.power_percent })),
+                "plotter": p.plotter.map(|pl| json!({ "feed_mm_min": pl.draw_feed_mm_min, "paper": pl.paper.to_string(), "hpgl": pl.hpgl.is_some() })),
             })
         })
         .collect();
@@ -177,6 +179,7 @@ pub async fn export(
         "diwire" => "-diwire.txt",
         "wire-gcode" => "-wire.nc",
         "gcode" => ".nc",
+        "hpgl" => ".plt",
         "dst" => ".dst",
         "pes" => ".pes",
         "svg" => ".svg",
@@ -219,6 +222,8 @@ pub async fn view(
     let profile = profile(&name)?;
     let format = match profile.kind {
         Kind::Laser => "gcode",
+        Kind::Plotter if profile.grbl.is_none() => "hpgl",
+        Kind::Plotter => "gcode",
         Kind::Embroidery => "dst",
         Kind::Wire => "bends",
     };
@@ -228,7 +233,8 @@ pub async fn view(
     let result = tokio::task::spawn_blocking(move || -> anyhow::Result<serde_json::Value> {
         let drawing = Drawing::read(&path)?;
         Ok(match profile.kind {
-            Kind::Laser => laser_view(&args, &drawing, &path, &profile),
+            Kind::Plotter if profile.grbl.is_none() => hpgl_view(&args, &drawing, &profile),
+            Kind::Laser | Kind::Plotter => grbl_view(&args, &drawing, &path, &profile),
             Kind::Embroidery => embroidery_view(&args, &drawing, &path, &profile)?,
             Kind::Wire => wire_view(&args, &drawing, &profile),
         })
@@ -238,52 +244,101 @@ pub async fn view(
     Ok(Json(result))
 }
 
-/// The job on the bed: cut and travel polylines (bed mm), the estimate, or why it cannot run
-/// (off the bed: the error names by how much).
-fn laser_view(
+/// The job on the bed (a plotter's paper): marking and travel polylines (bed mm) as GRBL
+/// reads the job's own G-code, the estimate, or why it cannot run (off the bed: the error
+/// names by how much).
+fn grbl_view(
     args: &crate::cli::export::Args,
     drawing: &Drawing,
     path: &std::path::Path,
     profile: &Profile,
 ) -> serde_json::Value {
+    let kind = profile.kind.to_string();
     let bed = profile.bed.map(|b| [b.width_mm, b.height_mm]);
-    let text = match args.laser.job(drawing, path, profile) {
-        Ok(t) => t,
-        Err(e) => return json!({ "kind": "laser", "bed": bed, "error": format!("{e:#}") }),
+    let made = args.laser.on_paper(profile.clone()).and_then(|p| {
+        let text = args.laser.job(drawing, path, &p)?;
+        Ok((text, p))
+    });
+    let (text, profile) = match made {
+        Ok(m) => m,
+        Err(e) => return json!({ "kind": kind, "bed": bed, "error": format!("{e:#}") }),
     };
-    let settings = profile.grbl.expect("laser profiles have [grbl]");
-    let mut state = MachineState::new(settings.arc_tolerance_mm);
-    let mut actions = Vec::new();
-    // Runs of moves with the laser on (cuts) and off (travel).
-    let mut runs: Vec<(bool, Vec<[f64; 2]>)> = Vec::new();
-    let mut at = [0.0, 0.0];
-    for raw in text.lines() {
-        let Ok(Line::Block(block)) = parse_line(raw) else {
-            continue;
-        };
-        actions.clear();
-        if state.apply(&block, &mut actions).is_err() {
-            continue;
-        }
-        for a in &actions {
-            if let Action::Move(m) = a {
-                let to = [m.target[0], m.target[1]];
-                match runs.last_mut() {
-                    Some((on, points)) if *on == m.laser_on => points.push(to),
-                    _ => runs.push((m.laser_on, vec![at, to])),
-                }
-                at = to;
-            }
-        }
-    }
+    let settings = profile.grbl.expect("GRBL profiles have [grbl]");
+    let runs = sld::export::gcode::marked_runs(&profile, &text);
     let estimate = sld::estimate::estimate(&text, &settings, Some(settings.baud)).ok();
+    let runs: Vec<(bool, Vec<[f64; 2]>)> =
+        runs.into_iter().map(|r| (r.marking, r.points)).collect();
     json!({
-        "kind": "laser",
-        "bed": bed,
-        "runs": runs.iter().map(|(on, p)| json!({ "on": on, "points": p })).collect::<Vec<_>>(),
+        "kind": kind,
+        "bed": profile.bed.map(|b| [b.width_mm, b.height_mm]),
+        "runs": runs_json(&runs),
+        "marked_mm": marked_length(&runs),
         "estimate": estimate,
         "lines": text.lines().count(),
     })
+}
+
+/// An HP-GL plotter's job on its paper: pen-down and pen-up polylines as the file reads back,
+/// sld's HP-GL estimate, or why it cannot run.
+fn hpgl_view(
+    args: &crate::cli::export::Args,
+    drawing: &Drawing,
+    profile: &Profile,
+) -> serde_json::Value {
+    let made = args.laser.on_paper(profile.clone()).and_then(|p| {
+        let units = p
+            .plotter
+            .and_then(|pl| pl.hpgl)
+            .map_or(40.0, |h| h.units_per_mm);
+        let text = args.laser.hpgl(drawing, &p)?;
+        let program = sld::export::hpgl::read(&text, units)?;
+        let e = sld::export::hpgl::estimate(&program, &p)?;
+        Ok((text, program, e, p))
+    });
+    let (text, program, e, profile) = match made {
+        Ok(m) => m,
+        Err(e) => {
+            let bed = profile.bed.map(|b| [b.width_mm, b.height_mm]);
+            return json!({ "kind": "plotter", "bed": bed, "error": format!("{e:#}") });
+        }
+    };
+    let mut runs: Vec<(bool, Vec<[f64; 2]>)> = Vec::new();
+    let mut at = [0.0, 0.0];
+    for m in &program.moves {
+        let to = [m.to_mm.x, m.to_mm.y];
+        match runs.last_mut() {
+            Some((on, points)) if *on == m.pen_down => points.push(to),
+            _ => runs.push((m.pen_down, vec![at, to])),
+        }
+        at = to;
+    }
+    json!({
+        "kind": "plotter",
+        "bed": profile.bed.map(|b| [b.width_mm, b.height_mm]),
+        "runs": runs_json(&runs),
+        "marked_mm": marked_length(&runs),
+        "estimate": e,
+        "lines": text.lines().count(),
+    })
+}
+
+fn runs_json(runs: &[(bool, Vec<[f64; 2]>)]) -> serde_json::Value {
+    json!(
+        runs.iter()
+            .map(|(on, p)| json!({ "on": on, "points": p }))
+            .collect::<Vec<_>>()
+    )
+}
+
+/// The length of the runs that mark (the laser on, the pen down), mm.
+fn marked_length(runs: &[(bool, Vec<[f64; 2]>)]) -> f64 {
+    runs.iter()
+        .filter(|(on, _)| *on)
+        .flat_map(|(_, p)| {
+            p.windows(2)
+                .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        })
+        .sum()
 }
 
 /// The stitches in the hoop (mm), their count, time and thread.

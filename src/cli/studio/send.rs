@@ -28,7 +28,7 @@ use sld::drawing::Drawing;
 use sld::grbl::job::Job;
 use sld::grbl::session::{JobEvent, JobRun};
 use sld::grbl::sim::Sim;
-use sld::grbl::stream::{Event, JobPlan, StreamError};
+use sld::grbl::stream::{Event, JobPlan, LaserModeNeed, StreamError};
 use sld::machine::{Kind, Profile};
 use tokio::sync::watch;
 use tokio_stream::StreamExt as _;
@@ -229,6 +229,9 @@ struct Made {
     hash: String,
     file_lines: usize,
     summary: serde_json::Value,
+    /// What the job marks (machine mm, work coordinates): the laser's cuts, a plotter's
+    /// pen-down moves, everything a bender moves through.
+    marked: Option<([f64; 3], [f64; 3])>,
 }
 
 /// Makes the job a request names, as `sld export` would write it, checked as `sld engrave`
@@ -237,23 +240,24 @@ async fn make(studio: &Shared, request: &JobRequest) -> Result<Made, Failure> {
     let profile = profile(&request.machine)?;
     let settings = profile.grbl.ok_or_else(|| {
         Failure::bad(format!(
-            "{} is {} machine: export its file instead (Send is for GRBL lasers and benders)",
+            "{} is {} machine: export its file instead (Send is for GRBL lasers, plotters and benders)",
             profile.name,
             profile.kind.with_article()
         ))
     })?;
     let allowed: Vec<&str> = match profile.kind {
-        Kind::Laser => LASER_OPTIONS.to_vec(),
+        Kind::Laser | Kind::Plotter => LASER_OPTIONS.to_vec(),
         _ => WIRE_OPTIONS.to_vec(),
     };
     let argv = option_args(&request.options, &allowed)?;
     let line = JobLine::try_parse_from(&argv).map_err(|e| Failure::bad(super::clap_message(&e)))?;
+    let profile = line.laser.on_paper(profile).map_err(Failure::bad)?;
     let path = draw::stored(studio, request.drawing)?;
     let drawing_id = request.drawing;
     let made = tokio::task::spawn_blocking(move || -> anyhow::Result<Made> {
         let drawing = Drawing::read(&path)?;
         let text = match profile.kind {
-            Kind::Laser => line.laser.job(&drawing, &path, &profile)?,
+            Kind::Laser | Kind::Plotter => line.laser.job(&drawing, &path, &profile)?,
             _ => crate::cli::wire::gcode(&drawing, &profile, &line.laser, &line.wire)?,
         };
         let label = path
@@ -276,8 +280,17 @@ async fn make(studio: &Shared, request: &JobRequest) -> Result<Made, Failure> {
             .take(12)
             .map(|b| format!("{b:02x}"))
             .collect();
-        let summary = summary(&job, &profile, &line.laser);
+        // A servo pen's spindle is on while it travels: its marks are its pen-down runs.
+        let marked = if profile.kind == Kind::Plotter {
+            let runs = sld::export::gcode::marked_runs(&profile, &text);
+            sld::export::gcode::marked_bounds(&runs)
+                .map(|(lo, hi)| ([lo[0], lo[1], 0.0], [hi[0], hi[1], 0.0]))
+        } else {
+            job.marked_bounds()
+        };
+        let summary = summary(&job, marked, &profile, &line.laser);
         Ok(Made {
+            marked,
             file_lines: text.lines().count(),
             profile,
             job,
@@ -294,10 +307,11 @@ async fn make(studio: &Shared, request: &JobRequest) -> Result<Made, Failure> {
 /// estimate.
 fn summary(
     job: &Job,
+    marked: Option<([f64; 3], [f64; 3])>,
     profile: &Profile,
     laser: &crate::cli::laser::LaserArgs,
 ) -> serde_json::Value {
-    let (lo, hi) = job.marked_bounds().unwrap_or(([0.0; 3], [0.0; 3]));
+    let (lo, hi) = marked.unwrap_or(([0.0; 3], [0.0; 3]));
     let defaults = profile.laser;
     let power = laser
         .power
@@ -306,21 +320,23 @@ fn summary(
     let feed = laser
         .feed
         .or(defaults.map(|l| l.feed_mm_min))
+        .or(profile.plotter.map(|p| p.draw_feed_mm_min))
         .unwrap_or(1000.0);
     let spindle_max = profile.grbl.map_or(1000.0, |g| g.spindle_max);
     let laser_job = profile.kind == Kind::Laser;
+    let on_bed = laser_job || profile.kind == Kind::Plotter;
     json!({
         "machine": profile.name,
         "kind": profile.kind.to_string(),
         // A bender's X is the wire it feeds, its Y the pin's angle: no size on a bed.
-        "size_mm": laser_job.then_some([hi[0] - lo[0], hi[1] - lo[1]]),
-        "wire_mm": (!laser_job).then_some(hi[0] - lo[0]),
+        "size_mm": on_bed.then_some([hi[0] - lo[0], hi[1] - lo[1]]),
+        "wire_mm": (!on_bed).then_some(hi[0] - lo[0]),
         "from_mm": [lo[0], lo[1]],
         "to_mm": [hi[0], hi[1]],
         "bed_mm": profile.bed.map(|b| [b.width_mm, b.height_mm]),
         "power_percent": laser_job.then_some(power),
         "power_s": laser_job.then_some(power / 100.0 * spindle_max),
-        "feed_mm_min": laser_job.then_some(feed),
+        "feed_mm_min": on_bed.then_some(feed),
         "passes": laser.passes,
         "arcs": laser.arcs,
         "mode": laser_job.then_some(if laser.constant_power { "M3" } else { "M4" }),
@@ -350,14 +366,15 @@ pub async fn plan(
 /// off (M5 and no M3/M4), at the job's feed within the machine's rates.
 fn frame(made: &Made, feed: f64) -> Result<Job, Failure> {
     let (lo, hi) = made
-        .job
-        .marked_bounds()
+        .marked
         .ok_or_else(|| Failure::bad("the job has no moves to frame"))?;
     let settings = made.profile.grbl.expect("GRBL machines only");
     let feed = feed.min(settings.max_rate_mm_min.x.min(settings.max_rate_mm_min.y));
     let n = sld::decimal::fixed3;
+    // A plotter's pen goes up first (M5 does not lift a servo pen).
+    let lift = sld::export::plotter::pen_up(&made.profile).unwrap_or_default();
     let text = format!(
-        "G21 G90\nM5\nG0 X{x0} Y{y0}\nG1 X{x1} Y{y0} F{f}\nG1 X{x1} Y{y1}\nG1 X{x0} Y{y1}\nG1 X{x0} Y{y0}\nM5\n",
+        "G21 G90\nM5\n{lift}G0 X{x0} Y{y0}\nG1 X{x1} Y{y0} F{f}\nG1 X{x1} Y{y1}\nG1 X{x0} Y{y1}\nG1 X{x0} Y{y0}\nM5\n",
         x0 = n(lo[0]),
         y0 = n(lo[1]),
         x1 = n(hi[0]),
@@ -382,7 +399,7 @@ pub async fn start(
     launch(&studio, &request, "job").await
 }
 
-/// `POST /api/frame`: traces the job's bounding box with the laser off.
+/// `POST /api/frame`: traces the job's bounding box with the laser off (a plotter's pen up).
 pub async fn start_frame(
     State(studio): State<Shared>,
     Json(request): Json<JobRequest>,
@@ -486,12 +503,14 @@ async fn launch(
         let run = run.clone();
         Box::new(move |e: JobEvent| publish(&run, e))
     };
+    let laser_mode = LaserModeNeed::of(&made.profile, &job);
     handle
         .run_job(JobRun {
             job,
             plan: JobPlan {
                 from_line,
                 bed: made.profile.bed,
+                laser_mode,
             },
             kind,
             events,
