@@ -124,7 +124,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&e)?);
     } else {
-        print_table(&e);
+        print_table(&e, profile.kind);
     }
     Ok(())
 }
@@ -204,10 +204,14 @@ fn clock(seconds: f64) -> String {
     format!("{} ({seconds:.1} s)", super::hms(seconds))
 }
 
-pub fn print_table(e: &Estimate) {
+/// The estimate as a table; a plotter's feed moves are its drawing, and its spindle output
+/// (a servo's signal) is no laser.
+pub fn print_table(e: &Estimate, kind: sld::machine::Kind) {
+    let plotter = kind == sld::machine::Kind::Plotter;
     println!("total        {}", clock(e.total_seconds));
     println!(
-        "cutting      {}  {:.1} mm",
+        "{}      {}  {:.1} mm",
+        if plotter { "drawing" } else { "cutting" },
         clock(e.cutting_seconds),
         e.cut_length_mm
     );
@@ -216,7 +220,9 @@ pub fn print_table(e: &Estimate) {
         clock(e.travel_seconds),
         e.travel_length_mm
     );
-    println!("laser on     {}", clock(e.laser_on_seconds));
+    if !plotter {
+        println!("laser on     {}", clock(e.laser_on_seconds));
+    }
     if e.dwell_seconds > 0.0 {
         println!("dwell        {}", clock(e.dwell_seconds));
     }

@@ -126,7 +126,7 @@ pub fn run_engrave(ctx: &super::Context, args: EngraveCommand) -> anyhow::Result
             profile.name,
             args.stream.port.as_deref().unwrap_or("no port given")
         );
-        super::estimate::print_table(&e);
+        super::estimate::print_table(&e, profile.kind);
         return Ok(());
     }
     stream(ctx, &text, &args.drawing, &profile, &args.stream)
