@@ -322,9 +322,10 @@ fn bench_generate(
 ) -> anyhow::Result<()> {
     println!(
         "| image | subject | time (s) | precision px (TSP art) | recall px (TSP art) | \
-         length diag. (TSP art) | overdraw | outside | turning/diag. | verdict |"
+         length diag. (TSP art) | overdraw | outside | turning/diag. | points kept (initial) | \
+         verdict |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let scratch = tempfile::tempdir()?;
     let kinds: &[Variant] = if variants {
         &[Variant::Original, Variant::Mirrored, Variant::Smaller]
@@ -332,7 +333,7 @@ fn bench_generate(
         &[Variant::Original]
     };
     let mut tallies = Vec::new();
-    let mut times = Vec::new();
+    let (mut times, mut kept) = (Vec::new(), Vec::new());
     let mut tiles = Vec::new();
     for &kind in kinds {
         let mut tally = Tally::default();
@@ -341,6 +342,7 @@ fn bench_generate(
             let row = grade_drawing(&path, &kind.label(image), knobs, sheet.is_some())?;
             if kind == Variant::Original {
                 times.push(row.secs);
+                kept.push(row.kept);
             }
             tally.add(row.pass, row.clip_art);
             tiles.extend(row.tile);
@@ -349,12 +351,14 @@ fn bench_generate(
     }
     let (_, originals) = tallies[0];
     println!(
-        "\n{} of {} pass ({} of {} clip art); median time {:.1} s",
+        "\n{} of {} pass ({} of {} clip art); median time {:.1} s; median share of the initial \
+         points kept {:.2}",
         originals.passed,
         originals.images,
         originals.clip_art_passed,
         originals.clip_art,
-        sort_for_median(&mut times)
+        sort_for_median(&mut times),
+        sort_for_median(&mut kept)
     );
     for (kind, t) in &tallies[1..] {
         println!(
@@ -456,11 +460,13 @@ impl Tally {
     }
 }
 
-/// One graded drawing: its verdict, its wall time and its contact-sheet tile.
+/// One graded drawing: its verdict, its wall time, the share of its initial control points
+/// the optimizer kept, and its contact-sheet tile.
 struct Graded {
     pass: bool,
     clip_art: bool,
     secs: f64,
+    kept: f64,
     tile: Option<sld::drawing::sheet::Tile>,
 }
 
@@ -498,7 +504,7 @@ fn grade_drawing(
     };
     println!(
         "| {name} | {} | {secs:.1} | {:.1} ({:.1}) | {:.1} ({:.1}) | {:.2} ({:.2}) | {:.3} | \
-         {:.3} | {:.1} | {verdict} |",
+         {:.3} | {:.1} | {} ({}) | {verdict} |",
         g.target.method.name(),
         d.precision_px,
         tsp.precision_px,
@@ -509,6 +515,8 @@ fn grade_drawing(
         d.overdraw,
         d.outside,
         d.turning_per_diagonal,
+        g.drawing.curve.len(),
+        g.initial.len(),
     );
     let tile = with_tile.then(|| Tile {
         background: grader.frame_image(),
@@ -535,6 +543,7 @@ fn grade_drawing(
         pass,
         clip_art: !g.target.is_photo(),
         secs,
+        kept: g.drawing.curve.len() as f64 / g.initial.len().max(1) as f64,
         tile,
     })
 }
