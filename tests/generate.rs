@@ -499,6 +499,36 @@ fn pruning_happens_under_the_sparsity_ramp() {
 }
 
 #[test]
+fn a_default_route_drawing_keeps_at_most_half_its_points_and_its_shape() {
+    // The route places a point every 5 px; the curve does not need them on its straight runs.
+    let source = Source::Image("fixtures/horse.png".into());
+    let g = generate::generate(&source, &GenerateParams::default(), |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
+    let (kept, initial) = (g.drawing.curve.len(), g.initial.len());
+    assert!(2 * kept <= initial, "{kept} of {initial} points kept");
+    // The removal on the route itself: over half its points go, and the curve moves by at
+    // most the tolerance a pass.
+    let mut route = g.initial.clone();
+    let removed = sld::curve::simplify::remove_redundant(&mut route, 0.5, 4);
+    assert!(2 * removed >= initial, "{removed} of {initial} removed");
+    let (before, after) = (g.initial.sample(6000), route.sample(6000));
+    let farthest = |a: &[DVec2], b: &[DVec2]| {
+        a.iter()
+            .step_by(5)
+            .map(|&p| {
+                b.windows(2)
+                    .map(|w| sld::geom::distance_to_segment(p, w[0], w[1]))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max)
+    };
+    let moved = farthest(&before, &after).max(farthest(&after, &before));
+    assert!(moved <= 4.0 * 0.5, "the route moved {moved} px");
+}
+
+#[test]
 fn fixed_and_horizontal_ends_are_honoured_exactly() {
     let source = Source::Image("fixtures/horse.png".into());
     let mut p = quick_params(200);

@@ -4,6 +4,7 @@
 //! - [`Urbs`]: evaluation, derivatives, curvature, weight clamping, pruning, clamped ends.
 //! - [`SampleBasis`] / [`Urbs::backprop_samples`]: fixed-parameter samples and the closed-form
 //!   Jacobian that optimizers use.
+//! - [`simplify`]: control points the curve does not need, removed within a tolerance.
 //! - [`Urbs::to_bezpath`]: kurbo's fitter turns the curve into one subpath of cubic Béziers;
 //!   [`Urbs::outline_path`] gives the filled outline of a varying-width curve.
 
@@ -11,6 +12,7 @@ pub mod basis;
 mod fit;
 mod outline;
 mod samples;
+pub mod simplify;
 mod urbs;
 
 pub use fit::Fitter;

@@ -203,6 +203,14 @@ pub const ROUTE_STEPS: usize = 400;
 pub const TOUR_STEPS: usize = 1500;
 /// Length (canvas px) of the straight horizontal lead-in and lead-out of `--horizontal-ends`.
 pub const HORIZONTAL_LEAD: f64 = 12.0;
+/// After the optimization, a control point goes where the curve without it stays this close
+/// (canvas px) to the curve with it ([`crate::curve::simplify`]): the sparsity alone prunes
+/// nothing after a route. On the 22 fixtures a median 0.37 of the route's points stay with
+/// the same 15 drawings passing (0.52 at 0.25 px; BENCHMARKS.md).
+pub const SIMPLIFY_TOLERANCE_PX: f64 = 0.5;
+/// Passes of the removal (neighbours wait for the next pass); four are enough for the
+/// fixtures, whose drawings change no more after them.
+pub const SIMPLIFY_PASSES: usize = 4;
 /// Control points of a route's initial curve are this far apart (canvas px).
 pub const ROUTE_SPACING: f64 = 5.0;
 
@@ -522,6 +530,7 @@ pub fn generate(
     if run.is_break() {
         return Err(GenerateError::Cancelled);
     }
+    crate::curve::simplify::remove_redundant(&mut curve, SIMPLIFY_TOLERANCE_PX, SIMPLIFY_PASSES);
     // Made for a machine: a last pass enforces its curvature limit, keeping the look.
     if let Some(limit) = optimize.radius_limit {
         let fitted = fit::fit(&mut curve, limit, fit::FIT_STEPS, |r, c| {
