@@ -114,14 +114,23 @@ fn generate(dir: &Path, name: &str, weight: &str) -> (Vec<u8>, String) {
     (std::fs::read(&output).unwrap(), stderr)
 }
 
-fn points(drawing: &[u8]) -> Vec<(f64, f64)> {
-    let json: serde_json::Value = serde_json::from_slice(drawing).unwrap();
-    json["curve"]["points"]
-        .as_array()
-        .expect("curve.points")
-        .iter()
-        .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
-        .collect()
+/// The drawing's curve at 2,000 samples, source px.
+fn curve(path: &Path) -> Vec<glam::DVec2> {
+    sld::drawing::Drawing::read(path)
+        .unwrap()
+        .source_samples(2000)
+}
+
+/// The mean distance from each sample of `a` to the nearest sample of `b`.
+fn mean_distance(a: &[glam::DVec2], b: &[glam::DVec2]) -> f64 {
+    a.iter()
+        .map(|p| {
+            b.iter()
+                .map(|q| p.distance(*q))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .sum::<f64>()
+        / a.len() as f64
 }
 
 /// The run's mean gradient size of a guidance part, from the summary line.
@@ -152,21 +161,15 @@ fn sld_generate_runs_on_the_exported_pipeline() {
     let edges = pull(&stderr, "edges");
     assert!(sds.is_finite() && sds > 0.0, "sds gradient {sds}");
     assert!(edges.is_finite() && edges > 0.0, "edge gradient {edges}");
-    let with = points(&first);
-    assert!(with.iter().all(|(x, y)| x.is_finite() && y.is_finite()));
-    // The guidance moves the curve: the same run without its pull ends elsewhere.
-    let (without, stderr0) = generate(dir.path(), "c.sld.json", "0");
+    let with = curve(&dir.path().join("a.sld.json"));
+    assert!(with.iter().all(|p| p.is_finite()));
+    // The guidance moves the curve: the same run without its pull ends elsewhere. (Control
+    // points cannot be compared one to one: the knot removal after the optimization keeps as
+    // many as each curve needs.)
+    let (_, stderr0) = generate(dir.path(), "c.sld.json", "0");
     assert_eq!(pull(&stderr0, "sds"), 0.0);
-    let without = points(&without);
-    assert_eq!(with.len(), without.len());
-    let moved = with
-        .iter()
-        .zip(&without)
-        .map(|(a, b)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt())
-        .sum::<f64>()
-        / with.len() as f64;
-    assert!(
-        moved > 0.5,
-        "SDS moved the control points {moved} px on average"
-    );
+    let without = curve(&dir.path().join("c.sld.json"));
+    let moved = 0.5 * (mean_distance(&with, &without) + mean_distance(&without, &with));
+    eprintln!("SDS moved the curve {moved:.3} px on average");
+    assert!(moved > 0.5, "SDS moved the curve {moved} px on average");
 }

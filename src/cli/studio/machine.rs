@@ -73,7 +73,7 @@ fn machine_options() -> Vec<&'static str> {
 
 /// `GET /api/machines`: the built-in profiles, with what the page's controls need: the bed
 /// or hoops, whether a GRBL controller drives it (it can be connected to and sent jobs) and
-/// has homing, the laser's defaults and full power.
+/// has homing, the laser's or the plotter's defaults (and where a job goes: the margin) and full power.
 pub async fn machines() -> Json<serde_json::Value> {
     let list: Vec<_> = Profile::builtin()
         .iter()
@@ -87,8 +87,8 @@ pub async fn machines() -> Json<serde_json::Value> {
                 "grbl": p.grbl.is_some(),
                 "homing": p.grbl.is_some_and(|g| g.homing),
                 "spindle_max": p.grbl.map(|g| g.spindle_max),
-                "laser": p.laser.map(|l| json!({ "feed_mm_min": l.feed_mm_min, "power_percent": l.power_percent })),
-                "plotter": p.plotter.map(|pl| json!({ "feed_mm_min": pl.draw_feed_mm_min, "paper": pl.paper.to_string(), "hpgl": pl.hpgl.is_some() })),
+                "laser": p.laser.map(|l| json!({ "feed_mm_min": l.feed_mm_min, "power_percent": l.power_percent, "margin_mm": l.margin_mm })),
+                "plotter": p.plotter.map(|pl| json!({ "feed_mm_min": pl.draw_feed_mm_min, "paper": pl.paper.to_string(), "hpgl": pl.hpgl.is_some(), "margin_mm": pl.margin_mm })),
             })
         })
         .collect();
