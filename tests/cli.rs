@@ -521,7 +521,13 @@ fn a_drawing_made_for_a_bender_records_it_and_exports_for_it_without_force() {
         "150",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // The report reads the bends as finely as the fit enforced them: never under the limit.
     assert!(stderr(&o).contains("tightest bend"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("within the machine's"),
+        "{}",
+        stderr(&o)
+    );
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&d).unwrap()).unwrap();
     assert_eq!(v["made_for"]["profile"], "diwire");
     assert_eq!(v["made_for"]["width_mm"].as_f64(), Some(100.0));

@@ -26,8 +26,8 @@ pub struct Tightest {
     pub at_mm: f64,
 }
 
-/// Samples per span when looking for the tightest bend.
-const PER_SPAN: usize = 40;
+/// Samples per span when looking for the tightest bend (the fit to a limit samples as finely).
+pub const SAMPLES_PER_SPAN: usize = 40;
 
 /// The smallest radius of curvature of `drawing` placed `width_mm` wide, from the same discrete
 /// curvature the optimizer limits (turn between neighbouring chords over their mean length).
@@ -38,7 +38,7 @@ pub fn tightest(drawing: &Drawing, width_mm: f64) -> Option<Tightest> {
     };
     let (to_mm, _) = mm_transform(drawing, &placement).ok()?;
     let points: Vec<glam::DVec2> = drawing
-        .source_samples(PER_SPAN * drawing.curve.spans() + 1)
+        .source_samples(SAMPLES_PER_SPAN * drawing.curve.spans() + 1)
         .into_iter()
         .map(|p| {
             let q = to_mm * kurbo::Point::new(p.x, p.y);
