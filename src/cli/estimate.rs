@@ -49,7 +49,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             std::fs::read_to_string(&args.input)
                 .with_context(|| format!("{}: cannot read", args.input.display()))?
         };
-        let e = hpgl_estimate(&text, &profile).with_context(|| args.input.display().to_string())?;
+        let e = hpgl_estimate(&text, &profile, &args.input.display().to_string())?;
         if args.json {
             println!("{}", serde_json::to_string(&e)?);
         } else {
@@ -129,36 +129,34 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// An HP-GL job timed by sld's plotter model (`export::hpgl`), refused if it leaves the paper.
-fn hpgl_estimate(text: &str, profile: &Profile) -> anyhow::Result<hpgl::Estimate> {
+/// An HP-GL job (`name` labels its errors) timed by sld's plotter model (`export::hpgl`),
+/// refused if it leaves the paper.
+fn hpgl_estimate(text: &str, profile: &Profile, name: &str) -> anyhow::Result<hpgl::Estimate> {
     let settings = profile
         .plotter
         .and_then(|p| p.hpgl)
         .context("not an HP-GL plotter")?;
-    let program = hpgl::read(text, settings.units_per_mm)?;
+    let program =
+        hpgl::read(text, settings.units_per_mm).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
     let e = hpgl::estimate(&program, profile)?;
     let bed = profile.bed.expect("plotters have a bed");
     if let Some([lo, hi]) = e.bounds_mm {
-        let tol = 0.5 / settings.units_per_mm;
-        if lo[0] < -tol || lo[1] < -tol || hi[0] > bed.width_mm + tol || hi[1] > bed.height_mm + tol
-        {
-            anyhow::bail!(
-                "the job leaves the {} x {} mm paper: it reaches X {:.3} … {:.3}, Y {:.3} … {:.3} mm",
-                bed.width_mm,
-                bed.height_mm,
-                lo[0],
-                hi[0],
-                lo[1],
-                hi[1]
-            );
-        }
+        // Coordinates are whole plotter units: half a unit past the edge is rounding.
+        let half_unit = 0.5 / settings.units_per_mm;
+        sld::grbl::job::check_bed(
+            name,
+            &bed,
+            [lo[0], lo[1], 0.0],
+            [hi[0], hi[1], 0.0],
+            half_unit,
+        )?;
     }
     Ok(e)
 }
 
-/// The one-line estimate `sld export --format hpgl` prints.
-pub fn print_hpgl_summary(text: &str, profile: &Profile) -> anyhow::Result<()> {
-    let e = hpgl_estimate(text, profile)?;
+/// The one-line estimate `sld export --format hpgl` prints of `file`'s `text`.
+pub fn print_hpgl_summary(text: &str, profile: &Profile, file: &str) -> anyhow::Result<()> {
+    let e = hpgl_estimate(text, profile, file)?;
     eprintln!(
         "{:.0} mm drawn, pen down {} time(s), about {} on {}",
         e.draw_length_mm,

@@ -93,7 +93,11 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
             let text = args.laser.hpgl(&drawing, &profile)?;
             write(&args.output, &text)?;
             if !ctx.quiet {
-                super::estimate::print_hpgl_summary(&text, &profile)?;
+                super::estimate::print_hpgl_summary(
+                    &text,
+                    &profile,
+                    &args.output.display().to_string(),
+                )?;
             }
         }
         Format::Dst | Format::Pes => {

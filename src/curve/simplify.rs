@@ -11,33 +11,22 @@
 
 use glam::DVec2;
 
-use super::basis;
 use super::urbs::{MIN_POINTS, Urbs};
 
 /// Samples per span when comparing pieces.
 const PER_SPAN: usize = 12;
 
-/// Samples of spans `from..to` of the curve with `points` and `weights`.
-fn piece(points: &[DVec2], weights: &[f64], from: usize, to: usize) -> Vec<DVec2> {
+/// Samples of spans `from..to` of `curve`.
+fn piece(curve: &Urbs, from: usize, to: usize) -> Vec<DVec2> {
+    let spans = curve.spans() as f64;
     let mut out = Vec::with_capacity((to - from) * PER_SPAN + 1);
     for span in from..to {
         for j in 0..PER_SPAN {
-            out.push(at(points, weights, span, j as f64 / PER_SPAN as f64));
+            out.push(curve.eval((span as f64 + j as f64 / PER_SPAN as f64) / spans));
         }
     }
-    out.push(at(points, weights, to - 1, 1.0));
+    out.push(curve.eval(to as f64 / spans));
     out
-}
-
-fn at(points: &[DVec2], weights: &[f64], span: usize, u: f64) -> DVec2 {
-    let b = basis::values(u);
-    let (mut num, mut den) = (DVec2::ZERO, 0.0);
-    for (k, bk) in b.iter().enumerate() {
-        let wb = weights[span + k] * bk;
-        num += wb * points[span + k];
-        den += wb;
-    }
-    num / den
 }
 
 /// The largest distance from a sample of `a` to the polyline `b`.
@@ -85,16 +74,13 @@ pub fn remove_redundant(curve: &mut Urbs, tolerance: f64, passes: usize) -> usiz
 
 /// Whether the curve without point `i` stays within `tolerance` of the curve with it.
 fn redundant(curve: &Urbs, i: usize, tolerance: f64) -> bool {
-    let n = curve.len();
-    let spans = n - 3;
-    let (from, to) = (i.saturating_sub(3), (i + 1).min(spans));
-    let old = piece(curve.points(), curve.weights(), from, to);
-    let mut points = curve.points().to_vec();
-    let mut weights = curve.weights().to_vec();
-    points.remove(i);
-    weights.remove(i);
-    let new_to = (to - 1).max(from + 1).min(points.len() - 3);
-    let new = piece(&points, &weights, from, new_to);
+    let (from, to) = (i.saturating_sub(3), (i + 1).min(curve.spans()));
+    let mut without = curve.clone();
+    if without.remove_point(i).is_err() {
+        return false;
+    }
+    let old = piece(curve, from, to);
+    let new = piece(&without, from, (to - 1).max(from + 1).min(without.spans()));
     farthest(&old, &new) <= tolerance && farthest(&new, &old) <= tolerance
 }
 

@@ -108,11 +108,7 @@ pub fn at_size(
     let accuracy_mm = 0.005;
     let (mut path, w, h) = match profile.bed {
         Some(bed) => {
-            let margin = match (profile.plotter, profile.laser) {
-                (Some(p), _) => p.margin_mm,
-                (_, Some(l)) => l.margin_mm,
-                _ => 0.0,
-            };
+            let margin = profile.margin_mm();
             let path = crate::geom::place_on_bed(drawing, &bed, placement, margin, accuracy_mm)?;
             (path, bed.width_mm, bed.height_mm)
         }

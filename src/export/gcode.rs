@@ -250,14 +250,37 @@ pub struct MarkRun {
     pub points: Vec<[f64; 2]>,
 }
 
+/// Adds the move `from` → `to` to `runs`: to the last run if it marks alike, else as a new one.
+pub fn add_move(runs: &mut Vec<MarkRun>, marking: bool, from: [f64; 2], to: [f64; 2]) {
+    match runs.last_mut() {
+        Some(run) if run.marking == marking => run.points.push(to),
+        _ => runs.push(MarkRun {
+            marking,
+            points: vec![from, to],
+        }),
+    }
+}
+
+/// The length of the runs that mark, mm.
+pub fn marked_length(runs: &[MarkRun]) -> f64 {
+    runs.iter()
+        .filter(|r| r.marking)
+        .flat_map(|r| {
+            r.points
+                .windows(2)
+                .map(|w| DVec2::from(w[0]).distance(DVec2::from(w[1])))
+        })
+        .sum()
+}
+
 /// The moves of `text`, a job for `profile` as this crate writes it, in runs that mark or
 /// travel, read by GRBL's own interpretation of each line (lines GRBL refuses are skipped):
 /// a laser marks where the laser is on, a plotter where its pen is down (after its pen-down
-/// line and before its pen-up one, [`super::plotter::pen_down_after`]).
+/// line and before its pen-up one, [`super::plotter::PenLines`]).
 pub fn marked_runs(profile: &Profile, text: &str) -> Vec<MarkRun> {
     use crate::gcode::interpret::{Action, MachineState};
     use crate::gcode::parse::{Line, parse_line};
-    let plotter = profile.kind == crate::machine::Kind::Plotter;
+    let pen = super::plotter::PenLines::of(profile);
     let mut state = match &profile.grbl {
         Some(g) => MachineState::for_machine(g),
         None => MachineState::new(0.002),
@@ -266,7 +289,7 @@ pub fn marked_runs(profile: &Profile, text: &str) -> Vec<MarkRun> {
     let mut runs: Vec<MarkRun> = Vec::new();
     let (mut at, mut pen_down) = ([0.0, 0.0], false);
     for raw in text.lines() {
-        if let Some(d) = super::plotter::pen_down_after(profile, raw) {
+        if let Some(d) = pen.as_ref().and_then(|p| p.after(raw)) {
             pen_down = d;
         }
         let Ok(Line::Block(block)) = parse_line(raw) else {
@@ -282,14 +305,8 @@ pub fn marked_runs(profile: &Profile, text: &str) -> Vec<MarkRun> {
             if to == at {
                 continue;
             }
-            let marking = if plotter { pen_down } else { m.laser_on };
-            match runs.last_mut() {
-                Some(run) if run.marking == marking => run.points.push(to),
-                _ => runs.push(MarkRun {
-                    marking,
-                    points: vec![at, to],
-                }),
-            }
+            let marking = if pen.is_some() { pen_down } else { m.laser_on };
+            add_move(&mut runs, marking, at, to);
             at = to;
         }
     }
@@ -330,8 +347,7 @@ pub fn drawing_job(
     template: &str,
 ) -> Result<String, JobError> {
     profile.expect_kind(crate::machine::Kind::Laser)?;
-    let margin = profile.laser.map_or(0.0, |l| l.margin_mm);
-    let (path, tolerance_mm) = placed(drawing, profile, placement, margin, job.tolerance_mm)?;
+    let (path, tolerance_mm) = placed(drawing, profile, placement, job.tolerance_mm)?;
     let half = LaserJob {
         tolerance_mm,
         ..job.clone()
@@ -339,13 +355,13 @@ pub fn drawing_job(
     Ok(laser_gcode(&path, profile, &half, template)?)
 }
 
-/// The drawing on the profile's bed, within `tolerance_mm` in all: half for fitting the curve,
-/// half (returned) for flattening it.
+/// The drawing on the profile's bed (its margin from the origin corner unless `placement`
+/// says where), within `tolerance_mm` in all: half for fitting the curve, half (returned) for
+/// flattening it.
 pub(super) fn placed(
     drawing: &crate::drawing::Drawing,
     profile: &Profile,
     placement: &crate::geom::Placement,
-    margin_mm: f64,
     tolerance_mm: f64,
 ) -> Result<(BezPath, f64), JobError> {
     let bed = profile.bed.ok_or_else(|| {
@@ -353,7 +369,7 @@ pub(super) fn placed(
     })?;
     let half = tolerance_mm / 2.0;
     Ok((
-        crate::geom::place(drawing, &bed, placement, margin_mm, half)?,
+        crate::geom::place(drawing, &bed, placement, profile.margin_mm(), half)?,
         half,
     ))
 }

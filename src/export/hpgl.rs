@@ -197,6 +197,20 @@ pub fn read(text: &str, units_per_mm: f64) -> Result<Program, ReadError> {
     Ok(program)
 }
 
+impl Program {
+    /// Its moves in runs with the pen down (marking) or up, from the origin.
+    pub fn runs(&self) -> Vec<super::gcode::MarkRun> {
+        let mut runs = Vec::new();
+        let mut at = [0.0, 0.0];
+        for m in &self.moves {
+            let to = [m.to_mm.x, m.to_mm.y];
+            super::gcode::add_move(&mut runs, m.pen_down, at, to);
+            at = to;
+        }
+        runs
+    }
+}
+
 /// The time model's figures.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Estimate {
@@ -236,10 +250,21 @@ pub fn estimate(program: &Program, profile: &Profile) -> Result<Estimate, GcodeE
         pen_downs: 0,
         bounds_mm: None,
     };
-    let (mut at, mut down) = (DVec2::ZERO, false);
-    let mut run: Vec<DVec2> = vec![at];
-    let finish = |run: &mut Vec<DVec2>, down: bool, e: &mut Estimate| {
-        let (seconds, length) = run_time(run, if down { draw_speed } else { travel_speed }, a);
+    let mut down = false;
+    for run in program.runs() {
+        if run.marking != down {
+            e.pen_seconds += hpgl.pen_switch_s;
+            e.pen_downs += usize::from(run.marking);
+            down = run.marking;
+        }
+        let mut points: Vec<DVec2> = Vec::with_capacity(run.points.len());
+        for p in run.points.into_iter().map(DVec2::from) {
+            if points.last() != Some(&p) {
+                points.push(p);
+            }
+        }
+        let speed = if down { draw_speed } else { travel_speed };
+        let (seconds, length) = run_time(&points, speed, a);
         if down {
             e.drawing_seconds += seconds;
             e.draw_length_mm += length;
@@ -247,23 +272,8 @@ pub fn estimate(program: &Program, profile: &Profile) -> Result<Estimate, GcodeE
             e.travel_seconds += seconds;
             e.travel_length_mm += length;
         }
-        let last = *run.last().expect("a run has its start");
-        run.clear();
-        run.push(last);
-    };
+    }
     for m in &program.moves {
-        if m.pen_down != down {
-            finish(&mut run, down, &mut e);
-            e.pen_seconds += hpgl.pen_switch_s;
-            if m.pen_down {
-                e.pen_downs += 1;
-            }
-            down = m.pen_down;
-        }
-        if m.to_mm != at {
-            run.push(m.to_mm);
-            at = m.to_mm;
-        }
         let p = [m.to_mm.x, m.to_mm.y];
         e.bounds_mm = Some(match e.bounds_mm {
             None => [p, p],
@@ -273,7 +283,6 @@ pub fn estimate(program: &Program, profile: &Profile) -> Result<Estimate, GcodeE
             ],
         });
     }
-    finish(&mut run, down, &mut e);
     let motion = e.drawing_seconds + e.travel_seconds + e.pen_seconds;
     e.total_seconds = motion.max(e.transfer_seconds);
     Ok(e)

@@ -81,17 +81,35 @@ pub fn pen_up(profile: &Profile) -> Option<String> {
     Some(pen.up.iter().map(|l| format!("{l}\n")).collect())
 }
 
-/// Whether `line` of a job for `profile` leaves the pen down (`Some(true)`) or up
-/// (`Some(false)`), by the pen lines this module writes; `None` for any other line.
-pub fn pen_down_after(profile: &Profile, line: &str) -> Option<bool> {
-    let pen = PenMoves::of(&profile.plotter?.pen?, profile.grbl?.spindle_max);
-    let line = line.trim();
-    if pen.down.first().is_some_and(|l| l == line) {
-        Some(true)
-    } else if pen.up.first().is_some_and(|l| l == line) {
-        Some(false)
-    } else {
-        None
+/// How a job for a GRBL plotter says where its pen is: the first line of its pen-down and of
+/// its pen-up moves, as this module writes them.
+pub struct PenLines {
+    down: String,
+    up: String,
+}
+
+impl PenLines {
+    /// `None` for a profile without a GRBL pen lift.
+    pub fn of(profile: &Profile) -> Option<PenLines> {
+        let pen = PenMoves::of(&profile.plotter?.pen?, profile.grbl?.spindle_max);
+        let first = |lines: Vec<String>| lines.into_iter().next().expect("a pen move has a line");
+        Some(PenLines {
+            down: first(pen.down),
+            up: first(pen.up),
+        })
+    }
+
+    /// Whether `line` leaves the pen down (`Some(true)`) or up (`Some(false)`); `None` for
+    /// any other line.
+    pub fn after(&self, line: &str) -> Option<bool> {
+        let line = line.trim();
+        if line == self.down {
+            Some(true)
+        } else if line == self.up {
+            Some(false)
+        } else {
+            None
+        }
     }
 }
 
@@ -155,8 +173,7 @@ pub fn drawing_job(
     Ok(plotter_gcode(&path, profile, &half)?)
 }
 
-/// A drawing on a plotter's paper (the profile's margin from its origin corner unless
-/// `placement` says where), and the half of `tolerance_mm` left for flattening it.
+/// A drawing on a plotter's paper, and the half of `tolerance_mm` left for flattening it.
 pub(super) fn placed(
     drawing: &crate::drawing::Drawing,
     profile: &Profile,
@@ -164,8 +181,7 @@ pub(super) fn placed(
     tolerance_mm: f64,
 ) -> Result<(BezPath, f64), JobError> {
     profile.expect_kind(Kind::Plotter)?;
-    let margin = profile.plotter.map_or(0.0, |p| p.margin_mm);
-    gcode::placed(drawing, profile, placement, margin, tolerance_mm)
+    gcode::placed(drawing, profile, placement, tolerance_mm)
 }
 
 #[cfg(test)]

@@ -472,10 +472,7 @@ impl MachineState {
     /// Any other word: a letter the build reads (20: an axis it lacks, or no such word), not
     /// given twice (25), and not negative where it may not be (4).
     fn check_value_word(&self, b: &Block, letter: u8, repeated: bool) -> Result<(), LineError> {
-        let known = match letter {
-            b'A'..=b'C' => self.axes.has(letter),
-            _ => super::parse::word_slot(letter).is_some(),
-        };
+        let known = self.axes.reads(letter);
         if !known && (b'A'..=b'C').contains(&letter) {
             return Err(Self::err(
                 20,

@@ -162,6 +162,17 @@ impl AxisLetters {
     }
 }
 
+impl AxisLetters {
+    /// Whether the build reads `letter` as a value word: one GRBL knows ([`WORDS`]), and for
+    /// A, B and C only where the build has that axis.
+    pub fn reads(self, letter: u8) -> bool {
+        match letter {
+            b'A'..=b'C' => self.has(letter),
+            _ => word_slot(letter).is_some(),
+        }
+    }
+}
+
 impl std::fmt::Display for AxisLetters {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str("XYZ")?;

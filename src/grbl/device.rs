@@ -916,12 +916,9 @@ impl Device {
         };
         // The word loop first, as for any line: a letter GRBL does not read, a word twice.
         for word in block.order.iter() {
-            let known = matches!(word.letter, b'G' | b'M')
-                || crate::gcode::parse::word_slot(word.letter).is_some();
-            if !known
-                || (matches!(word.letter, b'A'..=b'C')
-                    && !self.config.settings.axes.has(word.letter))
-            {
+            let known =
+                matches!(word.letter, b'G' | b'M') || self.config.settings.axes.reads(word.letter);
+            if !known {
                 return Err(20);
             }
             if word.repeated {

@@ -167,7 +167,7 @@ impl Job {
             return Ok(());
         };
         let shift = |p: [f64; 3]| [0, 1, 2].map(|i| p[i] + offset[i]);
-        check_bed(&self.name, bed, shift(lo), shift(hi)).map_err(|e| match e {
+        check_bed(&self.name, bed, shift(lo), shift(hi), BED_TOLERANCE_MM).map_err(|e| match e {
             JobError::OffBed {
                 file,
                 width,
@@ -308,10 +308,20 @@ fn path_of(start: [f64; 3], actions: &[Action], limits: &Limits) -> Vec<[f64; 3]
     path
 }
 
-fn check_bed(name: &str, bed: &Bed, lo: [f64; 3], hi: [f64; 3]) -> Result<(), JobError> {
+/// How far a G-code job's moves may reach past the bed: GRBL runs the numbers as written.
+const BED_TOLERANCE_MM: f64 = 1e-6;
+
+/// Refuses moves from `lo` to `hi` (machine mm) that leave `bed` by more than `tol`, naming
+/// each side and by how much; `name` labels the job (an HP-GL file's check too).
+pub fn check_bed(
+    name: &str,
+    bed: &Bed,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    tol: f64,
+) -> Result<(), JobError> {
     let (w, h) = (bed.width_mm, bed.height_mm);
     let mut over = Vec::new();
-    let tol = 1e-6;
     if lo[0] < -tol {
         over.push(format!("{:.3} mm left of X0", -lo[0]));
     }

@@ -460,6 +460,16 @@ impl Profile {
         Ok(self)
     }
 
+    /// Where a job goes on the bed by default, mm from the origin corner: a laser's or a
+    /// plotter's margin (0 for the others).
+    pub fn margin_mm(&self) -> f64 {
+        match (self.laser, self.plotter) {
+            (Some(l), _) => l.margin_mm,
+            (_, Some(p)) => p.margin_mm,
+            _ => 0.0,
+        }
+    }
+
     /// The profile as its file gives it: a plotter's bed back to the machine's travel.
     pub fn as_written(&self) -> Profile {
         let mut p = self.clone();

@@ -11,6 +11,7 @@ use clap::Parser as _;
 use serde::Deserialize;
 use serde_json::json;
 use sld::drawing::Drawing;
+use sld::export::gcode::{MarkRun, marked_length};
 use sld::machine::{Kind, Profile};
 
 use super::draw::{self, option_args};
@@ -266,8 +267,6 @@ fn grbl_view(
     let settings = profile.grbl.expect("GRBL profiles have [grbl]");
     let runs = sld::export::gcode::marked_runs(&profile, &text);
     let estimate = sld::estimate::estimate(&text, &settings, Some(settings.baud)).ok();
-    let runs: Vec<(bool, Vec<[f64; 2]>)> =
-        runs.into_iter().map(|r| (r.marking, r.points)).collect();
     json!({
         "kind": kind,
         "bed": profile.bed.map(|b| [b.width_mm, b.height_mm]),
@@ -302,16 +301,7 @@ fn hpgl_view(
             return json!({ "kind": "plotter", "bed": bed, "error": format!("{e:#}") });
         }
     };
-    let mut runs: Vec<(bool, Vec<[f64; 2]>)> = Vec::new();
-    let mut at = [0.0, 0.0];
-    for m in &program.moves {
-        let to = [m.to_mm.x, m.to_mm.y];
-        match runs.last_mut() {
-            Some((on, points)) if *on == m.pen_down => points.push(to),
-            _ => runs.push((m.pen_down, vec![at, to])),
-        }
-        at = to;
-    }
+    let runs = program.runs();
     json!({
         "kind": "plotter",
         "bed": profile.bed.map(|b| [b.width_mm, b.height_mm]),
@@ -322,23 +312,13 @@ fn hpgl_view(
     })
 }
 
-fn runs_json(runs: &[(bool, Vec<[f64; 2]>)]) -> serde_json::Value {
+/// The runs as the page draws them.
+fn runs_json(runs: &[MarkRun]) -> serde_json::Value {
     json!(
         runs.iter()
-            .map(|(on, p)| json!({ "on": on, "points": p }))
+            .map(|r| json!({ "on": r.marking, "points": r.points }))
             .collect::<Vec<_>>()
     )
-}
-
-/// The length of the runs that mark (the laser on, the pen down), mm.
-fn marked_length(runs: &[(bool, Vec<[f64; 2]>)]) -> f64 {
-    runs.iter()
-        .filter(|(on, _)| *on)
-        .flat_map(|(_, p)| {
-            p.windows(2)
-                .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-        })
-        .sum()
 }
 
 /// The stitches in the hoop (mm), their count, time and thread.
