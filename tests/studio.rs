@@ -60,6 +60,12 @@ fn a_drawing_and_its_exports_are_the_command_lines_own() {
     // The drawing is the file `sld generate` writes with the same options.
     let (status, file) = studio.get(&format!("/api/drawings/{drawing}"));
     assert_eq!(status, 200);
+    // The last frame counts the drawing's own points (after the spare ones were removed).
+    let stored: serde_json::Value = serde_json::from_str(&file).unwrap();
+    assert_eq!(
+        done["points"].as_u64(),
+        Some(stored["curve"]["points"].as_array().unwrap().len() as u64)
+    );
     std::fs::copy("fixtures/horse.png", dir.path().join("horse.png")).unwrap();
     let cli = dir.path().join("cli.sld.json");
     sld(&[

@@ -271,16 +271,20 @@ pub async fn start(
     let image = request.image;
     tokio::task::spawn_blocking(move || {
         let last = match run(&line.args, &job) {
-            Ok(path) => {
+            Ok(curve) => {
                 let drawing = studio.id();
+                let path = line.args.output().to_path_buf();
                 studio
                     .drawings
                     .lock()
                     .expect("drawings")
                     .insert(drawing, Stored { path, image });
+                // The drawing as written: after the last step its spare points were removed.
                 Frame {
                     kind: "done",
                     drawing: Some(drawing),
+                    points: curve.len(),
+                    path: frame_path(&curve),
                     ..job.frames.borrow().clone()
                 }
             }
@@ -300,10 +304,19 @@ pub async fn start(
     Ok(Json(serde_json::json!({ "job": id })))
 }
 
-/// Runs `sld generate`'s code, publishing frames; returns the drawing's path.
-fn run(args: &crate::cli::generate::Args, job: &DrawJob) -> anyhow::Result<PathBuf> {
+/// The curve as a frame carries it.
+fn frame_path(curve: &sld::curve::Urbs) -> Vec<[f32; 2]> {
+    curve
+        .sample(FRAME_SAMPLES)
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32])
+        .collect()
+}
+
+/// Runs `sld generate`'s code, publishing frames; returns the drawing's curve (canvas px).
+fn run(args: &crate::cli::generate::Args, job: &DrawJob) -> anyhow::Result<sld::curve::Urbs> {
     let mut last = Instant::now() - FRAME_INTERVAL;
-    crate::cli::generate::write(args, |event| {
+    let generated = crate::cli::generate::write(args, |event| {
         if job.cancel.load(Ordering::SeqCst) {
             return ControlFlow::Break(());
         }
@@ -330,11 +343,7 @@ fn run(args: &crate::cli::generate::Args, job: &DrawJob) -> anyhow::Result<PathB
                             .iter()
                             .map(|(n, v)| (n.to_string(), *v))
                             .collect(),
-                        path: curve
-                            .sample(FRAME_SAMPLES)
-                            .iter()
-                            .map(|p| [p.x as f32, p.y as f32])
-                            .collect(),
+                        path: frame_path(curve),
                         drawing: None,
                     });
                 }
@@ -342,7 +351,7 @@ fn run(args: &crate::cli::generate::Args, job: &DrawJob) -> anyhow::Result<PathB
         }
         ControlFlow::Continue(())
     })?;
-    Ok(args.output().to_path_buf())
+    Ok(generated.drawing.curve)
 }
 
 fn job(studio: &Shared, id: u64) -> Result<Arc<DrawJob>, Failure> {
