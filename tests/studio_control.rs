@@ -301,7 +301,9 @@ fn jog_console_origin_overrides_and_frame_reach_the_controller_and_stay_on_the_b
         matches!(s["state"].as_str(), Some("done" | "failed" | "stopped"))
     });
     assert_eq!(done["state"], "done", "{done}");
-    let framed: Vec<String> = sim.accepted()[accepted_before..].to_vec();
+    let acked = done["acked"].as_u64().unwrap() as usize;
+    let framed: Vec<String> =
+        sim.accepted_at_least(accepted_before + acked)[accepted_before..].to_vec();
     assert!(framed.len() >= 6, "{framed:?}");
     for l in &framed {
         let up = l.to_ascii_uppercase();
@@ -568,7 +570,7 @@ fn a_plotter_job_is_sent_as_shown_and_its_frame_keeps_the_pen_up() {
         matches!(s["state"].as_str(), Some("done" | "failed" | "stopped"))
     });
     assert_eq!(done["state"], "done", "{done}");
-    let framed = sim.accepted();
+    let framed = sim.accepted_at_least(done["acked"].as_u64().unwrap() as usize);
     let up = sld::gcode::parse::compact("M3 S50").unwrap();
     let down = sld::gcode::parse::compact("M3 S30").unwrap();
     let lift = framed
@@ -591,7 +593,8 @@ fn a_plotter_job_is_sent_as_shown_and_its_frame_keeps_the_pen_up() {
         matches!(s["state"].as_str(), Some("done" | "failed" | "stopped"))
     });
     assert_eq!(done["state"], "done", "{done}");
-    let job: Vec<String> = sim.accepted()[before..].to_vec();
+    let job =
+        sim.accepted_at_least(before + done["acked"].as_u64().unwrap() as usize)[before..].to_vec();
     assert_eq!(job.iter().filter(|l| **l == down).count(), 1, "{job:?}");
     let last_pen = job.iter().rposition(|l| *l == down || *l == up).unwrap();
     assert_eq!(job[last_pen], up);

@@ -282,6 +282,24 @@ impl SimProcess {
             .collect()
     }
 
+    /// Every line the simulator accepted, once its log holds at least `n` (it writes the log
+    /// every 100 ms, so a job the driver saw end may not all be there yet).
+    pub fn accepted_at_least(&self, n: usize) -> Vec<String> {
+        let end = Instant::now() + Duration::from_secs(20);
+        loop {
+            let lines = self.accepted();
+            if lines.len() >= n {
+                return lines;
+            }
+            assert!(
+                Instant::now() < end,
+                "the log holds {} of {n} lines",
+                lines.len()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     /// What the simulator printed so far.
     pub fn reports(&self) -> String {
         self.stdout.lock().unwrap().clone()
