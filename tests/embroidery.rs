@@ -12,8 +12,8 @@ use sld::drawing::{Canvas, Drawing};
 use sld::export::embroidery::{
     self, Command, Pattern, Plan, StitchOptions, Style, Underlay, dst, estimate, pes,
 };
-use sld::geom::Placement;
 use sld::machine::Profile;
+use sld::place::Placement;
 
 const STYLES: [Style; 3] = [Style::Running, Style::Bean, Style::Satin];
 

@@ -8,16 +8,16 @@ use glam::DVec2;
 use sld::curve::{CurveGradient, SampleBasis, Urbs};
 use sld::generate::edges::Edge;
 use sld::generate::field::Field;
-use sld::generate::guidance::{Combined, EdgeChamfer, EdgeWeights, Guidance, SampleView};
+use sld::generate::optimize::guidance::{Combined, EdgeChamfer, EdgeWeights, Guidance, SampleView};
+use sld::generate::optimize::losses;
+use sld::generate::optimize::raster::{SoftRaster, tone_loss};
 use sld::generate::optimize::{self, OptimizeParams};
-use sld::generate::raster::{SoftRaster, tone_loss};
 use sld::generate::rng::Rng;
+use sld::generate::route::{stipple, tour};
 use sld::generate::subject::{SubjectChoice, SubjectMethod};
 use sld::generate::target::{Target, TargetError};
-use sld::generate::{
-    self, Ends, GenerateError, GenerateParams, Init, Source, initial_curve, losses, quality,
-    stipple, tour,
-};
+use sld::generate::{self, Ends, GenerateError, GenerateParams, Init, Source, initial_curve};
+use sld::grade::quality;
 
 fn horse() -> Target {
     Target::from_file(Path::new("fixtures/horse.png"), &SubjectChoice::Auto).unwrap()

@@ -9,7 +9,8 @@ use std::path::Path;
 use glam::DVec2;
 use image::{Rgba, RgbaImage};
 use sld::drawing::sheet::{self, Tile};
-use sld::generate::grade::{Grade, GradeError, Grader, failures, mask_iou, mask_path};
+use sld::grade::features::{Feature, FeatureGrade, features_path, read_features};
+use sld::grade::{Grade, GradeError, Grader, failures, mask_iou, mask_path};
 use support::sld_stdout;
 
 /// A black disc of radius 100 at (150, 150) on a transparent 300 × 300 image.
@@ -100,6 +101,8 @@ fn each_criterion_fails_on_its_own() {
         overdraw: 0.0,
         outside: 0.0,
         turning_per_diagonal: 50.0,
+        required_parts: 1,
+        parts_outline_diagonals: 2.0,
     };
     let good = Grade {
         precision_px: 1.0,
@@ -108,8 +111,10 @@ fn each_criterion_fails_on_its_own() {
         overdraw: 0.01,
         outside: 0.01,
         turning_per_diagonal: 20.0,
+        required_parts: 1,
+        parts_outline_diagonals: 2.0,
     };
-    assert!(failures(&good, &tsp).is_empty());
+    assert!(failures(&good, &tsp, &[]).is_empty());
     type Spoil = fn(&mut Grade);
     let cases: [(&str, Spoil); 6] = [
         ("precision", |g| g.precision_px = 4.5),
@@ -122,8 +127,113 @@ fn each_criterion_fails_on_its_own() {
     for (name, spoil) in cases {
         let mut bad = good;
         spoil(&mut bad);
-        assert_eq!(failures(&bad, &tsp), vec![name]);
+        assert_eq!(failures(&bad, &tsp, &[]), vec![name]);
     }
+}
+
+/// A feature on the disc of [`grader`]: an arc of the outline (source px), from `from` to
+/// `to` radians.
+fn arc(name: &str, r: f64, from: f64, to: f64) -> Feature {
+    Feature {
+        name: name.into(),
+        points: (0..=40)
+            .map(|k| {
+                let a = from + (to - from) * k as f64 / 40.0;
+                [150.0 + r * a.cos(), 150.0 + r * a.sin()]
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn a_key_feature_is_drawn_when_most_of_it_lies_near_the_line() {
+    let g = grader();
+    let half = std::f64::consts::PI;
+    // The outline drawn only on its upper half (y < 150 in the source).
+    let line: Vec<DVec2> = circle(&g, 99.5)
+        .into_iter()
+        .filter(|p| p.y < 256.0)
+        .collect();
+    let features = [
+        arc("upper arc", 99.5, -0.9 * half, -0.1 * half),
+        arc("lower arc", 99.5, 0.1 * half, 0.9 * half),
+        // Two thirds on the drawn half, one third on the other: 67 % ≥ 60 %.
+        arc("mostly upper", 99.5, -half, 0.5 * half),
+        // 3 source px inside the outline: 7 frame px at this zoom, within 8.
+        arc("beside the line", 96.5, -0.9 * half, -0.1 * half),
+        // 6 source px inside: 14 frame px, not drawn.
+        arc("too far", 93.5, -0.9 * half, -0.1 * half),
+    ];
+    let grades = g.grade_features(&features, &line);
+    let drawn: Vec<bool> = grades.iter().map(FeatureGrade::drawn).collect();
+    assert_eq!(drawn, [true, false, true, true, false], "{grades:?}");
+    assert!(
+        grades[0].share > 0.95 && grades[1].share < 0.05,
+        "{grades:?}"
+    );
+    // A missed feature fails the verdict on its own.
+    let ok = g.grade(&circle(&g, 99.5));
+    assert!(failures(&ok, &ok, &grades[..1]).is_empty());
+    assert_eq!(failures(&ok, &ok, &grades), vec!["features"]);
+}
+
+#[test]
+fn key_features_are_read_from_beside_the_image_and_bad_ones_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let image = dir.path().join("disc.png");
+    assert_eq!(read_features(&image).unwrap(), None);
+    let path = features_path(&image);
+    assert_eq!(path, dir.path().join("features").join("disc.json"));
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(
+        &path,
+        r#"{"image":"disc.png","features":[{"name":"rim","points":[[1,2],[3,4]]}]}"#,
+    )
+    .unwrap();
+    let read = read_features(&image).unwrap().unwrap();
+    assert_eq!(read[0].name, "rim");
+    assert_eq!(read[0].points, vec![[1.0, 2.0], [3.0, 4.0]]);
+    for (text, says) in [
+        (
+            r#"{"image":"disc.png","features":[{"name":"dot","points":[[1,2]]}]}"#,
+            "two points",
+        ),
+        (r#"{"image":"disc.png","feature":[]}"#, "unknown field"),
+        ("not json", "expected"),
+    ] {
+        std::fs::write(&path, text).unwrap();
+        let e = read_features(&image).unwrap_err().to_string();
+        assert!(e.contains("disc.json") && e.contains(says), "{e}");
+    }
+}
+
+/// Every bench image has 2–5 key features, each on the image.
+#[test]
+fn every_fixture_has_its_key_features_on_the_image() {
+    let mut images = 0;
+    for entry in std::fs::read_dir("fixtures").unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "png") {
+            continue;
+        }
+        images += 1;
+        let features = read_features(&path)
+            .unwrap()
+            .unwrap_or_else(|| panic!("{} has no key features", path.display()));
+        assert!((2..=5).contains(&features.len()), "{}", path.display());
+        let (w, h) = image::image_dimensions(&path).unwrap();
+        for f in &features {
+            for &[x, y] in &f.points {
+                assert!(
+                    (0.0..=w as f64).contains(&x) && (0.0..=h as f64).contains(&y),
+                    "{}: {} leaves the image",
+                    path.display(),
+                    f.name
+                );
+            }
+        }
+    }
+    assert_eq!(images, 22);
 }
 
 #[test]

@@ -5,8 +5,8 @@ use sld::drawing::Drawing;
 use sld::estimate::estimate;
 use sld::export::gcode::{self, DEFAULT_TEMPLATE, LaserJob};
 use sld::gcode::parse::{Line, parse_line};
-use sld::geom::{PlaceError, Placement, place};
 use sld::machine::{Corner, Profile};
+use sld::place::{PlaceError, Placement, place};
 
 fn horse() -> Drawing {
     Drawing::read(std::path::Path::new("fixtures/horse.sld.json")).unwrap()

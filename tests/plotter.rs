@@ -10,10 +10,10 @@ use std::process::Command;
 use glam::DVec2;
 use sld::drawing::Drawing;
 use sld::gcode::parse::compact;
-use sld::geom::Placement;
 use sld::grbl::device::{DeviceConfig, Faults};
 use sld::grbl::sim::{Sim, SimOptions};
 use sld::machine::Profile;
+use sld::place::Placement;
 use support::{sld, text};
 
 /// The virtual controller for `profile`, at 10 × real time, its bytes delivered at once: the
@@ -269,7 +269,8 @@ fn hpgl_reads_back_as_the_drawing_within_one_plotter_unit() {
         rotate_deg: 0.0,
     };
     let margin = profile.plotter.unwrap().margin_mm;
-    let path = sld::geom::place(&drawing, &profile.bed.unwrap(), &placement, margin, 1e-4).unwrap();
+    let path =
+        sld::place::place(&drawing, &profile.bed.unwrap(), &placement, margin, 1e-4).unwrap();
     let curve = sld::geom::polyline(&path, 1e-4);
     let worst_vertex = drawn
         .iter()
@@ -367,7 +368,7 @@ fn the_svg_at_size_reads_back_in_vpype_at_its_size() {
         at: Some([20.0, 30.0]),
         rotate_deg: 0.0,
     };
-    let path = sld::geom::place(&drawing, &profile.bed.unwrap(), &placement, 10.0, 1e-4).unwrap();
+    let path = sld::place::place(&drawing, &profile.bed.unwrap(), &placement, 10.0, 1e-4).unwrap();
     let curve = sld::geom::polyline(&path, 1e-4);
     let length: f64 = curve.windows(2).map(|w| w[0].distance(w[1])).sum();
     let got = read["length_mm"].as_f64().unwrap();

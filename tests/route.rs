@@ -11,9 +11,11 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec2;
 use image::{Rgba, RgbaImage};
+use sld::generate::edges::graph;
+use sld::generate::optimize::losses;
 use sld::generate::subject::SubjectChoice;
 use sld::generate::target::Target;
-use sld::generate::{self, GenerateParams, Source, edge_graph, losses, quality, route};
+use sld::generate::{self, GenerateParams, Source, route};
 
 /// Writes `image` as a PNG in `dir` and returns its path.
 fn png(dir: &Path, name: &str, image: &RgbaImage) -> PathBuf {
@@ -50,7 +52,7 @@ fn distance_to(line: &[DVec2], q: DVec2) -> f64 {
 #[test]
 fn the_route_visits_every_chosen_fragment_exactly_once() {
     let target = Target::from_file(Path::new("fixtures/zebra.png"), &SubjectChoice::Auto).unwrap();
-    let fragments = edge_graph::trace(&target);
+    let fragments = graph::trace(&target.edges, &target.strength);
     let chosen = route::select(
         &fragments,
         0.6,
@@ -59,7 +61,7 @@ fn the_route_visits_every_chosen_fragment_exactly_once() {
     );
     assert!(chosen.len() > 20, "{} fragments chosen", chosen.len());
     let line = route::plan(&target, &fragments, &chosen, route::RouteEnds::Free);
-    let dense = quality::resample(&line, 0.5);
+    let dense = sld::geom::resample(&line, 0.5);
     for &i in &chosen {
         let f = &fragments[i];
         // Visited: every point of the fragment lies on the route.
@@ -261,13 +263,13 @@ fn curvature_limit_gradient_matches_finite_differences() {
 
 #[test]
 fn the_line_is_attracted_to_edges_the_route_did_not_choose() {
-    use sld::generate::guidance::{EdgeChamfer, EdgeWeights, Guidance, SampleView};
+    use sld::generate::optimize::guidance::{EdgeChamfer, EdgeWeights, Guidance, SampleView};
     let mut target =
         Target::from_file(Path::new("fixtures/zebra.png"), &SubjectChoice::Auto).unwrap();
-    let fragments = edge_graph::trace(&target);
+    let fragments = graph::trace(&target.edges, &target.strength);
     // At detail 0 the route draws the outline and only the strongest stripes.
     generate::route_curve(&mut target, 0.0, generate::Ends::Free).unwrap();
-    let unchosen: Vec<&edge_graph::Fragment> = fragments
+    let unchosen: Vec<&graph::Fragment> = fragments
         .iter()
         .filter(|f| {
             f.length > 40.0

@@ -7,9 +7,9 @@ mod support;
 use std::path::Path;
 use std::process::Command;
 
-use sld::generate::grade::{grading_subject, mask_iou};
-use sld::generate::saliency;
+use sld::generate::subject::saliency;
 use sld::generate::subject::{Region, SubjectChoice, SubjectMethod, subject_mask};
+use sld::grade::{grading_subject, mask_iou};
 
 const SLD: &str = env!("CARGO_BIN_EXE_sld");
 

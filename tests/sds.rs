@@ -6,10 +6,10 @@
 use glam::DVec2;
 use sld::curve::Urbs;
 use sld::generate::field::Field;
-use sld::generate::guidance::{PixelLoss, RasterGuidance};
+use sld::generate::optimize::guidance::{PixelLoss, RasterGuidance};
+use sld::generate::optimize::raster::SoftRaster;
+use sld::generate::optimize::sds::{DiffusionModel, Sds, guided, sds_gradient};
 use sld::generate::optimize::{OptimizeParams, optimize};
-use sld::generate::raster::SoftRaster;
-use sld::generate::sds::{DiffusionModel, Sds, guided, sds_gradient};
 use std::ops::ControlFlow;
 use tch::Tensor;
 
@@ -174,7 +174,7 @@ fn sds_pulls_the_curve_toward_what_the_model_knows() {
 
 #[test]
 fn a_missing_or_mismatched_model_is_a_clear_error() {
-    use sld::generate::sds::TorchScriptModel;
+    use sld::generate::optimize::sds::TorchScriptModel;
     let dir = tempfile::tempdir().unwrap();
     let e = TorchScriptModel::load(dir.path(), "a cat")
         .err()
@@ -216,7 +216,7 @@ fn a_missing_or_mismatched_model_is_a_clear_error() {
 
 #[test]
 fn an_exported_model_directory_loads_and_runs() {
-    use sld::generate::sds::TorchScriptModel;
+    use sld::generate::optimize::sds::TorchScriptModel;
     use tch::CModule;
     // TorchScript modules traced from Rust closures, in the layout export_sds.py writes.
     let dir = tempfile::tempdir().unwrap();

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-use sld::generate::sds::{DiffusionModel, TorchScriptModel};
+use sld::generate::optimize::sds::{DiffusionModel, TorchScriptModel};
 use tch::Tensor;
 
 const PROMPT: &str = "a line drawing of a cat";

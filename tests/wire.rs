@@ -216,7 +216,7 @@ fn impossible_limits_give_a_clear_error() {
 #[test]
 fn a_fixture_drawing_bends_and_is_timed() {
     let d = sld::drawing::Drawing::read(std::path::Path::new("fixtures/dolphin.sld.json")).unwrap();
-    let placement = sld::geom::Placement {
+    let placement = sld::place::Placement {
         width_mm: Some(300.0),
         ..Default::default()
     };
@@ -255,7 +255,7 @@ fn split_corners_do_not_drift_along_the_wire() {
     // the rest of the drawing on the curve (measured 0.30 mm on average at 400 mm, 2.7 mm at
     // the worst hoof) and the wire never crosses itself at a split.
     let d = sld::drawing::Drawing::read(std::path::Path::new("fixtures/horse.sld.json")).unwrap();
-    let placement = sld::geom::Placement {
+    let placement = sld::place::Placement {
         width_mm: Some(400.0),
         ..Default::default()
     };
@@ -277,7 +277,7 @@ fn a_letter_fixture_bends_within_the_tolerance_without_force() {
     // `sld generate --text O --seed 1`: a drawing with no near-cusps.
     let d =
         sld::drawing::Drawing::read(std::path::Path::new("fixtures/letter-o.sld.json")).unwrap();
-    let placement = sld::geom::Placement {
+    let placement = sld::place::Placement {
         width_mm: Some(150.0),
         ..Default::default()
     };
@@ -365,15 +365,15 @@ fn drawings_fitted_for_a_bender_bend_without_force() {
         let limit = sld::generate::optimize::RadiusLimit {
             min_radius_mm: min_radius,
             width_mm: width,
-            weight: sld::generate::fit::FIT_RADIUS_WEIGHT,
+            weight: sld::generate::optimize::fit::FIT_RADIUS_WEIGHT,
         };
-        let _ = sld::generate::fit::fit(
+        let _ = sld::generate::optimize::fit::fit(
             &mut d.curve,
             limit,
-            sld::generate::fit::FIT_STEPS,
+            sld::generate::optimize::fit::FIT_STEPS,
             |_, _| std::ops::ControlFlow::Continue(()),
         );
-        let placement = sld::geom::Placement {
+        let placement = sld::place::Placement {
             width_mm: Some(width),
             ..Default::default()
         };

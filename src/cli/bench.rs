@@ -6,12 +6,13 @@ use std::process::Command;
 use std::time::Instant;
 
 use glam::DVec2;
-use sld::generate::{self, GenerateParams, Source, rng::Rng, tour};
+use sld::generate::route::tour;
+use sld::generate::{self, GenerateParams, Source, rng::Rng};
 
 #[derive(Debug, clap::Subcommand)]
 pub enum Bench {
     /// Default `sld generate` runs graded against TSP art in the subject's frame (see
-    /// `sld::generate::grade`): wall time, precision, recall, length, overdraw, outside,
+    /// `sld::grade`): wall time, precision, recall, length, overdraw, outside,
     /// turning, and the verdict.
     Generate {
         /// Images to draw (each with an alpha channel or a mask at `masks/NAME.png` beside it).
@@ -149,7 +150,7 @@ impl GenerateKnobs {
         if let Some(seed) = self.seed {
             p.seed = seed;
         }
-        let mask = sld::generate::grade::mask_path(image);
+        let mask = sld::grade::mask_path(image);
         if self.ideal_subject && mask.exists() {
             p.subject = sld::generate::subject::SubjectChoice::Mask(mask);
         }
@@ -190,8 +191,8 @@ pub fn run(_ctx: &super::Context, args: Args) -> anyhow::Result<()> {
 #[cfg(feature = "sds")]
 fn bench_sds(dir: &std::path::Path, prompt: &str, steps: usize) -> anyhow::Result<()> {
     use sld::generate::field::Field;
-    use sld::generate::guidance::PixelLoss;
-    use sld::generate::sds::{DiffusionModel, Sds, TorchScriptModel};
+    use sld::generate::optimize::guidance::PixelLoss;
+    use sld::generate::optimize::sds::{DiffusionModel, Sds, TorchScriptModel};
     anyhow::ensure!(steps > 0, "--steps must be at least 1");
     let started = Instant::now();
     let model = TorchScriptModel::load(dir, prompt)?;
@@ -251,8 +252,8 @@ fn sort_for_median(values: &mut [f64]) -> f64 {
 
 fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
     use image::imageops::crop_imm;
-    use sld::generate::grade::{grading_subject, mask_iou};
     use sld::generate::subject::{SubjectChoice, SubjectMethod, alpha_mask, subject_mask};
+    use sld::grade::{grading_subject, mask_iou};
     println!(
         "| image | method | time (s) | of which the model (s) | IoU | flipped | 70 % size | \
          middle 90 % |"
@@ -277,7 +278,7 @@ fn bench_subject(images: &[PathBuf]) -> anyhow::Result<()> {
         // The model's share, timed on its own (the same passes the subject made).
         let model = if method == SubjectMethod::Saliency {
             let started = Instant::now();
-            sld::generate::saliency::saliency(&image)
+            sld::generate::subject::saliency::saliency(&image)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
             format!("{:.2}", started.elapsed().as_secs_f64())
         } else {
@@ -323,9 +324,9 @@ fn bench_generate(
     println!(
         "| image | subject | time (s) | precision px (TSP art) | recall px (TSP art) | \
          length diag. (TSP art) | overdraw | outside | turning/diag. | points kept (initial) | \
-         verdict |"
+         key features drawn | verdict |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let scratch = tempfile::tempdir()?;
     let kinds: &[Variant] = if variants {
         &[Variant::Original, Variant::Mirrored, Variant::Smaller]
@@ -419,9 +420,11 @@ impl Variant {
     }
 
     /// The image to draw: `image` itself, or this variant of it written under `dir` as PNG,
-    /// with its checked mask (if it has one) changed alike under `dir/masks`.
+    /// with its checked mask (if it has one) changed alike under `dir/masks` and its key
+    /// features under `dir/features`.
     fn write(self, image: &std::path::Path, dir: &std::path::Path) -> anyhow::Result<PathBuf> {
-        use sld::generate::grade::mask_path;
+        use sld::grade::features::{mapped, read_features, write_features};
+        use sld::grade::mask_path;
         if self == Variant::Original {
             return Ok(image.to_path_buf());
         }
@@ -437,6 +440,15 @@ impl Variant {
             let target = mask_path(&out);
             std::fs::create_dir_all(target.parent().unwrap_or(dir))?;
             self.apply(&m.to_luma8()).save(&target)?;
+        }
+        if let Some(features) = read_features(image)? {
+            let width = f64::from(decoded.width());
+            let moved = mapped(&features, |p| match self {
+                Variant::Original => p,
+                Variant::Mirrored => DVec2::new(width - p.x, p.y),
+                Variant::Smaller => p * 0.7,
+            });
+            write_features(&out, &moved)?;
         }
         Ok(out)
     }
@@ -478,8 +490,10 @@ fn grade_drawing(
     with_tile: bool,
 ) -> anyhow::Result<Graded> {
     use sld::drawing::sheet::Tile;
-    use sld::generate::grade::{Grader, failures};
+    use sld::grade::features::read_features;
+    use sld::grade::{Grader, failures};
     let grader = Grader::open(image)?;
+    let features = read_features(image)?.unwrap_or_default();
     let tsp_line = grader.tsp_art(1);
     let tsp = grader.grade(&tsp_line);
     let params = knobs.params(image)?;
@@ -495,8 +509,22 @@ fn grade_drawing(
         .map(|p| grader.to_frame(p))
         .collect();
     let d = grader.grade(&line);
-    let failed = failures(&d, &tsp);
+    let feature_grades = grader.grade_features(&features, &line);
+    let failed = failures(&d, &tsp, &feature_grades);
     let pass = failed.is_empty();
+    let missed: Vec<&str> = feature_grades
+        .iter()
+        .filter(|f| !f.drawn())
+        .map(|f| f.name.as_str())
+        .collect();
+    let drawn = feature_grades.len() - missed.len();
+    let features_cell = if features.is_empty() {
+        "none marked".to_string()
+    } else if missed.is_empty() {
+        format!("{drawn}/{}", features.len())
+    } else {
+        format!("{drawn}/{} (not: {})", features.len(), missed.join(", "))
+    };
     let verdict = if pass {
         "PASS".to_string()
     } else {
@@ -504,7 +532,7 @@ fn grade_drawing(
     };
     println!(
         "| {name} | {} | {secs:.1} | {:.1} ({:.1}) | {:.1} ({:.1}) | {:.2} ({:.2}) | {:.3} | \
-         {:.3} | {:.1} | {} ({}) | {verdict} |",
+         {:.3} | {:.1} | {} ({}) | {features_cell} | {verdict} |",
         g.target.method.name(),
         d.precision_px,
         tsp.precision_px,
@@ -521,14 +549,27 @@ fn grade_drawing(
     let tile = with_tile.then(|| Tile {
         background: grader.frame_image(),
         marks: Some(grader.edge_image(&line, [80, 160, 255, 110], [255, 40, 0, 200])),
-        lines: vec![(line, tiny_skia::Color::BLACK)],
+        // The key features under the line: green where drawn, red where not.
+        lines: features
+            .iter()
+            .zip(&feature_grades)
+            .map(|(f, g)| {
+                let colour = if g.drawn() {
+                    tiny_skia::Color::from_rgba8(0, 170, 60, 200)
+                } else {
+                    tiny_skia::Color::from_rgba8(230, 0, 0, 220)
+                };
+                (grader.feature_in_frame(f), colour)
+            })
+            .chain([(line, tiny_skia::Color::BLACK)])
+            .collect(),
         title: format!("{name}  {}", if pass { "PASS" } else { "FAIL" }),
         detail: format!(
             "prec {:.1} rec {:.1} len {:.2}/{:.2} out {:.2} turn {:.0}{}",
             d.precision_px,
             d.recall_px,
             d.length_diagonals,
-            0.5 * tsp.length_diagonals,
+            d.length_bar(&tsp),
             d.outside,
             d.turning_per_diagonal,
             if pass {
@@ -549,7 +590,8 @@ fn grade_drawing(
 }
 
 fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
-    use generate::{edge_graph, route};
+    use generate::edges::graph;
+    use generate::route;
     let params = GenerateParams::default();
     println!(
         "| image | subject and lines (ms) | fragments | chosen | route length (goal) px | trace \
@@ -564,7 +606,7 @@ fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
             generate::load_target(&Source::Image(image.clone()), &params.subject)?;
         let load_ms = started.elapsed().as_secs_f64() * 1e3;
         let started = Instant::now();
-        let fragments = edge_graph::trace(&target);
+        let fragments = graph::trace(&target.edges, &target.strength);
         let trace_ms = started.elapsed().as_secs_f64() * 1e3;
         let started = Instant::now();
         let goal = route::tsp_art_estimate(&target);
@@ -707,7 +749,7 @@ fn bench_stitches(drawings: &[PathBuf], width_mm: f64) -> anyhow::Result<()> {
     for path in drawings {
         let drawing = sld::drawing::Drawing::read(path)?;
         for style in [Style::Running, Style::Bean, Style::Satin] {
-            let placement = sld::geom::Placement {
+            let placement = sld::place::Placement {
                 width_mm: Some(width_mm),
                 ..Default::default()
             };

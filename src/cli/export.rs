@@ -73,7 +73,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     match args.format {
         Format::Svg if args.machine.is_some() => {
             let profile = machine(ctx, &args, &drawing)?;
-            let text = svg::at_size(&drawing, &profile, &args.laser.placement())?;
+            let text = sld::export::svg::at_size(&drawing, &profile, &args.laser.placement())?;
             write(&args.output, &text)?;
         }
         Format::Svg => {

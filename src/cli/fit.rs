@@ -1,13 +1,13 @@
 //! `sld fit DRAWING --for PROFILE --width-mm W -o fitted.sld.json`: an existing drawing adapted
-//! to a machine's curvature limit at a size, keeping its look (`sld::generate::fit`).
+//! to a machine's curvature limit at a size, keeping its look (`sld::generate::optimize::fit`).
 
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use sld::drawing::Drawing;
-use sld::generate::fit::{FIT_RADIUS_WEIGHT, FIT_STEPS, fit};
 use sld::generate::optimize::RadiusLimit;
+use sld::generate::optimize::fit::{FIT_RADIUS_WEIGHT, FIT_STEPS, fit};
 
 use super::generate::{StitchArg, made_for, report_tightest};
 

@@ -9,13 +9,14 @@ use anyhow::{Context as _, bail};
 use glam::DVec2;
 use indicatif::{ProgressBar, ProgressStyle};
 use sld::drawing::Drawing;
-use sld::drawing::made_for::{MadeFor, tightest};
+use sld::drawing::made_for::MadeFor;
 use sld::drawing::preview::{self, PreviewOptions};
 use sld::drawing::svg::{self, SvgOptions};
 use sld::generate::subject::{Region, SubjectChoice};
 use sld::generate::{self, Ends, Event, GenerateParams, GuidanceKind, Init, Source, Stage};
 use sld::machine::radius::{Stitch, min_radius_mm};
 use sld::machine::{Kind, Profile};
+use sld::place::bends::tightest;
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum InitArg {
@@ -303,7 +304,7 @@ pub fn run(ctx: &super::Context, args: Args) -> anyhow::Result<()> {
     if !ctx.quiet {
         let drawing = &result.drawing;
         report_tightest(drawing);
-        let q = generate::quality::measure(&drawing.curve, &result.target);
+        let q = sld::grade::quality::measure(&drawing.curve, &result.target);
         eprintln!(
             "{}: {} steps, {} of {} control points kept, length {:.0} px ({:.1} diagonals), \
              edge distance {:.1}/{:.1} px, {:.1} s",

@@ -7,8 +7,8 @@ use sld::drawing::Drawing;
 use sld::export::gcode::{self, LaserJob};
 use sld::export::hpgl::HpglJob;
 use sld::export::plotter::{self, PlotterJob};
-use sld::geom::Placement;
 use sld::machine::{Kind, Profile};
+use sld::place::Placement;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LaserArgs {

@@ -83,7 +83,7 @@ pub fn warn_made_for(
     if ctx.quiet {
         return;
     }
-    if let Some(warning) = sld::drawing::made_for::mismatch(drawing, &profile.name, width_mm) {
+    if let Some(warning) = sld::place::bends::mismatch(drawing, &profile.name, width_mm) {
         eprintln!("sld: warning: {warning}");
     }
 }

@@ -35,7 +35,7 @@ pub fn render(tiles: &[Tile], tile: u32, columns: u32) -> Pixmap {
     let mut sheet =
         Pixmap::new(columns * tile, rows * (tile + CAPTION)).expect("sheet size is positive");
     sheet.fill(Color::WHITE);
-    let font = FontRef::try_from_slice(crate::generate::DEFAULT_FONT).expect("bundled font");
+    let font = FontRef::try_from_slice(crate::font::DEFAULT_FONT).expect("bundled font");
     for (k, t) in tiles.iter().enumerate() {
         let (x0, y0) = (
             (k as u32 % columns) * tile,

@@ -1,6 +1,6 @@
 //! SVG output: exactly one `<path>` with exactly one subpath, in the source image's pixel frame
-//! (`viewBox="0 0 W H"`), so the drawing overlays its image in Inkscape or a browser; or, for
-//! a machine ([`at_size`]), at its physical size on the machine's bed or paper.
+//! (`viewBox="0 0 W H"`), so the drawing overlays its image in Inkscape or a browser. The SVG
+//! at a machine's physical size is [`crate::export::svg`]'s.
 //!
 //! Constant-width curves are a stroked path of cubic Béziers; varying-width curves are their
 //! filled outline (still one path, one closed subpath).
@@ -91,62 +91,6 @@ pub fn to_svg(drawing: &Drawing, options: &SvgOptions) -> String {
     out
 }
 
-/// Stroke of an SVG at size for a machine without a pen (a laser's kerf is about this), mm.
-const HAIRLINE_MM: f64 = 0.2;
-
-/// The drawing for `profile` at its size, as plotter software reads it: the page is the
-/// machine's bed (a plotter's paper) in mm (`width="297mm"`, `viewBox` in mm, so one user unit
-/// is one mm), the line placed on it as the machine's job places it (the same margin and
-/// `--at`), its top edge the bed's back. A machine without a bed (embroidery, wire) gets a
-/// page the size of the drawing. The stroke is the plotter's pen width (0.2 mm otherwise);
-/// the path is the centreline the pen follows, even for a drawing of varying width.
-pub fn at_size(
-    drawing: &Drawing,
-    profile: &crate::machine::Profile,
-    placement: &crate::geom::Placement,
-) -> Result<String, crate::geom::PlaceError> {
-    let accuracy_mm = 0.005;
-    let (mut path, w, h) = match profile.bed {
-        Some(bed) => {
-            let margin = profile.margin_mm();
-            let path = crate::geom::place_on_bed(drawing, &bed, placement, margin, accuracy_mm)?;
-            (path, bed.width_mm, bed.height_mm)
-        }
-        None => {
-            let mut path = crate::geom::to_mm(drawing, placement, accuracy_mm)?;
-            let b = kurbo::Shape::bounding_box(&path);
-            path.apply_affine(kurbo::Affine::translate((-b.x0, -b.y0)));
-            (path, b.width(), b.height())
-        }
-    };
-    // Bed view (y to the back) to the page (y down from the back edge).
-    path.apply_affine(kurbo::Affine::new([1.0, 0.0, 0.0, -1.0, 0.0, h]));
-    let stroke = profile.plotter.map_or(HAIRLINE_MM, |p| p.pen_width_mm);
-    let mut out = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
-    let _ = writeln!(
-        out,
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"{w}mm\" \
-         height=\"{h}mm\" viewBox=\"0 0 {w} {h}\">",
-        w = num(w),
-        h = num(h)
-    );
-    let _ = writeln!(
-        out,
-        "  <title>{} on {}</title>",
-        escape(drawing.provenance.source.as_deref().unwrap_or("drawing")),
-        escape(&profile.name)
-    );
-    let _ = writeln!(
-        out,
-        "  <path fill=\"none\" stroke=\"#000000\" stroke-width=\"{}\" \
-         stroke-linecap=\"round\" stroke-linejoin=\"round\" d=\"{}\"/>",
-        num(stroke),
-        path_data(&path)
-    );
-    out.push_str("</svg>\n");
-    Ok(out)
-}
-
 /// Writes the SVG atomically.
 pub fn write_svg(drawing: &Drawing, path: &Path, options: &SvgOptions) -> Result<(), DrawingError> {
     crate::atomic::write(path, to_svg(drawing, options).as_bytes()).map_err(|source| {
@@ -192,7 +136,8 @@ pub fn path_data(path: &BezPath) -> String {
     d
 }
 
-fn escape(s: &str) -> String {
+/// The text escaped for an XML attribute or element.
+pub fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -242,95 +242,11 @@ pub fn flatten(path: &BezPath, tolerance: f64) -> Vec<DVec2> {
     points
 }
 
-/// A run of moves with the tool marking (the laser on, a plotter's pen down) or travelling.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MarkRun {
-    pub marking: bool,
-    /// Machine mm (x, y), from where the run starts.
-    pub points: Vec<[f64; 2]>,
-}
-
-/// Adds the move `from` → `to` to `runs`: to the last run if it marks alike, else as a new one.
-pub fn add_move(runs: &mut Vec<MarkRun>, marking: bool, from: [f64; 2], to: [f64; 2]) {
-    match runs.last_mut() {
-        Some(run) if run.marking == marking => run.points.push(to),
-        _ => runs.push(MarkRun {
-            marking,
-            points: vec![from, to],
-        }),
-    }
-}
-
-/// The length of the runs that mark, mm.
-pub fn marked_length(runs: &[MarkRun]) -> f64 {
-    runs.iter()
-        .filter(|r| r.marking)
-        .flat_map(|r| {
-            r.points
-                .windows(2)
-                .map(|w| DVec2::from(w[0]).distance(DVec2::from(w[1])))
-        })
-        .sum()
-}
-
-/// The moves of `text`, a job for `profile` as this crate writes it, in runs that mark or
-/// travel, read by GRBL's own interpretation of each line (lines GRBL refuses are skipped):
-/// a laser marks where the laser is on, a plotter where its pen is down (after its pen-down
-/// line and before its pen-up one, [`super::plotter::PenLines`]).
-pub fn marked_runs(profile: &Profile, text: &str) -> Vec<MarkRun> {
-    use crate::gcode::interpret::{Action, MachineState};
-    use crate::gcode::parse::{Line, parse_line};
-    let pen = super::plotter::PenLines::of(profile);
-    let mut state = match &profile.grbl {
-        Some(g) => MachineState::for_machine(g),
-        None => MachineState::new(0.002),
-    };
-    let mut actions = Vec::new();
-    let mut runs: Vec<MarkRun> = Vec::new();
-    let (mut at, mut pen_down) = ([0.0, 0.0], false);
-    for raw in text.lines() {
-        if let Some(d) = pen.as_ref().and_then(|p| p.after(raw)) {
-            pen_down = d;
-        }
-        let Ok(Line::Block(block)) = parse_line(raw) else {
-            continue;
-        };
-        actions.clear();
-        if state.apply(&block, &mut actions).is_err() {
-            continue;
-        }
-        for a in &actions {
-            let Action::Move(m) = a else { continue };
-            let to = [m.target[0], m.target[1]];
-            if to == at {
-                continue;
-            }
-            let marking = if pen.is_some() { pen_down } else { m.laser_on };
-            add_move(&mut runs, marking, at, to);
-            at = to;
-        }
-    }
-    runs
-}
-
-/// Where a job marks: the bounds of its marking runs.
-pub fn marked_bounds(runs: &[MarkRun]) -> Option<([f64; 2], [f64; 2])> {
-    let points: Vec<DVec2> = runs
-        .iter()
-        .filter(|r| r.marking)
-        .flat_map(|r| r.points.iter().map(|&p| DVec2::from(p)))
-        .collect();
-    (!points.is_empty()).then(|| {
-        let (lo, hi) = crate::curve::bounds_of(&points);
-        ([lo.x, lo.y], [hi.x, hi.y])
-    })
-}
-
 /// Errors of [`drawing_job`].
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
     #[error(transparent)]
-    Place(#[from] crate::geom::PlaceError),
+    Place(#[from] crate::place::PlaceError),
     #[error(transparent)]
     Gcode(#[from] GcodeError),
     #[error(transparent)]
@@ -342,7 +258,7 @@ pub enum JobError {
 pub fn drawing_job(
     drawing: &crate::drawing::Drawing,
     profile: &Profile,
-    placement: &crate::geom::Placement,
+    placement: &crate::place::Placement,
     job: &LaserJob,
     template: &str,
 ) -> Result<String, JobError> {
@@ -361,7 +277,7 @@ pub fn drawing_job(
 pub(super) fn placed(
     drawing: &crate::drawing::Drawing,
     profile: &Profile,
-    placement: &crate::geom::Placement,
+    placement: &crate::place::Placement,
     tolerance_mm: f64,
 ) -> Result<(BezPath, f64), JobError> {
     let bed = profile.bed.ok_or_else(|| {
@@ -369,7 +285,7 @@ pub(super) fn placed(
     })?;
     let half = tolerance_mm / 2.0;
     Ok((
-        crate::geom::place(drawing, &bed, placement, profile.margin_mm(), half)?,
+        crate::place::place(drawing, &bed, placement, profile.margin_mm(), half)?,
         half,
     ))
 }

@@ -95,7 +95,7 @@ pub fn to_hpgl(path: &BezPath, profile: &Profile, job: &HpglJob) -> Result<Strin
 pub fn drawing_job(
     drawing: &crate::drawing::Drawing,
     profile: &Profile,
-    placement: &crate::geom::Placement,
+    placement: &crate::place::Placement,
     job: &HpglJob,
 ) -> Result<String, JobError> {
     let (path, tolerance_mm) =
@@ -199,12 +199,12 @@ pub fn read(text: &str, units_per_mm: f64) -> Result<Program, ReadError> {
 
 impl Program {
     /// Its moves in runs with the pen down (marking) or up, from the origin.
-    pub fn runs(&self) -> Vec<super::gcode::MarkRun> {
+    pub fn runs(&self) -> Vec<super::runs::MarkRun> {
         let mut runs = Vec::new();
         let mut at = [0.0, 0.0];
         for m in &self.moves {
             let to = [m.to_mm.x, m.to_mm.y];
-            super::gcode::add_move(&mut runs, m.pen_down, at, to);
+            super::runs::add_move(&mut runs, m.pen_down, at, to);
             at = to;
         }
         runs

@@ -162,7 +162,7 @@ pub fn plotter_gcode(
 pub fn drawing_job(
     drawing: &crate::drawing::Drawing,
     profile: &Profile,
-    placement: &crate::geom::Placement,
+    placement: &crate::place::Placement,
     job: &PlotterJob,
 ) -> Result<String, JobError> {
     let (path, tolerance_mm) = placed(drawing, profile, placement, job.tolerance_mm)?;
@@ -177,7 +177,7 @@ pub fn drawing_job(
 pub(super) fn placed(
     drawing: &crate::drawing::Drawing,
     profile: &Profile,
-    placement: &crate::geom::Placement,
+    placement: &crate::place::Placement,
     tolerance_mm: f64,
 ) -> Result<(BezPath, f64), JobError> {
     profile.expect_kind(Kind::Plotter)?;

@@ -161,10 +161,6 @@ pub fn plan(
     Ok(plan)
 }
 
-/// Share of the tolerance a straight feed may deviate from the curve: the rest is room for the
-/// quantization of angles.
-pub const CHORD_SHARE: f64 = 0.6;
-
 /// Most bends one corner is split into.
 const MAX_SPLIT: usize = 8;
 
@@ -180,7 +176,7 @@ fn steer(
     wire: &WireSettings,
     tolerance: f64,
 ) -> Result<(f64, Vec<Bend>, f64), WireError> {
-    let chord_tol = CHORD_SHARE * tolerance;
+    let chord_tol = crate::machine::radius::CHORD_SHARE * tolerance;
     let last = curve.len() - 1;
     let res = wire.bend_resolution_deg;
     let merge_below = wire.springback.min_kept_deg.max(res / 2.0);
@@ -569,8 +565,8 @@ pub fn preview_png(curve: &[DVec2], plan: &BendPlan, size_px: u32) -> Option<Vec
 /// The placed drawing as a dense polyline in mm (the bender's view of the curve).
 pub fn drawing_polyline(
     drawing: &crate::drawing::Drawing,
-    placement: &crate::geom::Placement,
-) -> Result<Vec<DVec2>, crate::geom::PlaceError> {
-    let path = crate::geom::to_mm(drawing, placement, 0.01)?;
+    placement: &crate::place::Placement,
+) -> Result<Vec<DVec2>, crate::place::PlaceError> {
+    let path = crate::place::to_mm(drawing, placement, 0.01)?;
     Ok(crate::geom::polyline(&path, 0.01))
 }

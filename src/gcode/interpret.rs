@@ -1,8 +1,9 @@
 //! The modal state of a GRBL machine, turning parsed blocks into straight moves (arcs cut into
 //! chords as GRBL's `mc_arc` does), dwells and planner syncs.
 
-use super::parse::{AxisLetters, Block, LineError};
+use super::parse::{Block, LineError, reads_word};
 use super::planner::Move;
+use crate::machine::axes::AxisLetters;
 
 /// GRBL's N_ARC_CORRECTION: arc chords between exact recomputations of the radius vector.
 const N_ARC_CORRECTION: usize = 12;
@@ -472,7 +473,7 @@ impl MachineState {
     /// Any other word: a letter the build reads (20: an axis it lacks, or no such word), not
     /// given twice (25), and not negative where it may not be (4).
     fn check_value_word(&self, b: &Block, letter: u8, repeated: bool) -> Result<(), LineError> {
-        let known = self.axes.reads(letter);
+        let known = reads_word(self.axes, letter);
         if !known && (b'A'..=b'C').contains(&letter) {
             return Err(Self::err(
                 20,

@@ -8,6 +8,7 @@
 //! word given twice, is kept in the block's word order for the interpreter to refuse where the
 //! firmware's word loop would (after the faults of the words before it).
 
+use crate::machine::axes::AxisLetters;
 use nom::IResult;
 use nom::Parser;
 use nom::bytes::complete::take_while;
@@ -142,79 +143,12 @@ impl Codes {
 pub const WORDS: &[u8; 16] = b"FSTNXYZIJKRPLABC";
 const SLOTS: usize = 16;
 
-/// The axes a GRBL build has beyond X, Y and Z (A, B, C: a 4- or 5-axis build such as a
-/// 3-D wire bender's): its parser refuses a word for an axis it lacks (error:20), as it
-/// refuses any letter it does not know.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct AxisLetters {
-    /// Bit 0: A, 1: B, 2: C.
-    extra: u8,
-}
-
-impl AxisLetters {
-    /// Whether the build reads `letter` as a word (X, Y, Z always; A, B, C when it has them).
-    pub fn has(self, letter: u8) -> bool {
-        match letter {
-            b'X' | b'Y' | b'Z' => true,
-            b'A'..=b'C' => self.extra & (1 << (letter - b'A')) != 0,
-            _ => false,
-        }
-    }
-}
-
-impl AxisLetters {
-    /// Whether the build reads `letter` as a value word: one GRBL knows ([`WORDS`]), and for
-    /// A, B and C only where the build has that axis.
-    pub fn reads(self, letter: u8) -> bool {
-        match letter {
-            b'A'..=b'C' => self.has(letter),
-            _ => word_slot(letter).is_some(),
-        }
-    }
-}
-
-impl std::fmt::Display for AxisLetters {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("XYZ")?;
-        for letter in [b'A', b'B', b'C'] {
-            if self.has(letter) {
-                write!(f, "{}", letter as char)?;
-            }
-        }
-        Ok(())
-    }
-}
-
-impl std::str::FromStr for AxisLetters {
-    type Err = String;
-
-    fn from_str(text: &str) -> Result<Self, String> {
-        let rest = text.strip_prefix("XYZ").ok_or_else(|| {
-            format!("{text:?}: the axes are \"XYZ\" and then any of A, B, C (\"XYZA\")")
-        })?;
-        let mut axes = AxisLetters::default();
-        for c in rest.bytes() {
-            if !(b'A'..=b'C').contains(&c) || axes.has(c) {
-                return Err(format!(
-                    "{text:?}: after XYZ only A, B and C, each once (\"XYZA\")"
-                ));
-            }
-            axes.extra |= 1 << (c - b'A');
-        }
-        Ok(axes)
-    }
-}
-
-impl serde::Serialize for AxisLetters {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(&self.to_string())
-    }
-}
-
-impl<'de> serde::Deserialize<'de> for AxisLetters {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let text = String::deserialize(d)?;
-        text.parse().map_err(serde::de::Error::custom)
+/// Whether a build with `axes` reads `letter` as a value word: one GRBL knows ([`WORDS`]),
+/// and for A, B and C only where the build has that axis.
+pub fn reads_word(axes: AxisLetters, letter: u8) -> bool {
+    match letter {
+        b'A'..=b'C' => axes.has(letter),
+        _ => word_slot(letter).is_some(),
     }
 }
 

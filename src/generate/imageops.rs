@@ -4,7 +4,7 @@
 
 use image::{GrayImage, Luma};
 
-use super::field::Field;
+use crate::generate::field::Field;
 
 /// A binary image as an 8-bit one (255 where set), for imageproc.
 pub fn to_gray(on: &[bool], width: usize) -> GrayImage {

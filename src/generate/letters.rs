@@ -3,7 +3,7 @@
 
 use image::RgbaImage;
 
-use super::target::TargetError;
+use crate::generate::target::TargetError;
 
 /// Renders a letter (or any short text) from a TrueType/OpenType font as a black shape on a
 /// transparent image, the target of the paper's calligraphy mode.

@@ -1,35 +1,31 @@
 //! The generator: image or letter → one optimized URBS curve (method, sections 1–5 and 8–10).
 //!
-//! [`target`] finds the subject and its edges, [`stipple`] spreads points over it, [`tour`]
-//! joins them into the initial curve, and [`optimize`] runs Adam on the curve under a
-//! [`guidance::Guidance`] term plus the paper's regularizers ([`losses`]). [`quality`] measures
-//! the result against its initialization.
+//! Four stages, in the order the data flows, each a folder that imports only the ones before
+//! it and the shared leaves ([`canvas`], [`field`], [`imageops`], [`grid`], [`rng`]):
+//!
+//! 1. [`subject`] finds the subject's mask in the image (alpha, a flat border, the saliency
+//!    model refined by GrabCut, the user's mask or box);
+//! 2. [`edges`] finds its lines on the canvas; [`target`] joins the two (what the later stages
+//!    aim at);
+//! 3. [`route`] traces the edges into fragments ([`edges::graph`]), selects them by salience
+//!    and routes one open line through them (or, `--init tour`, stipples and tours);
+//! 4. [`optimize`] runs Adam on the curve under a guidance term plus the paper's regularizers,
+//!    and the fit to a machine's limit.
+//!
+//! This module is the pipeline that calls them in turn and writes the drawing. How good a
+//! drawing is, is the bench's to judge ([`crate::grade`]), not the generator's.
 
-pub mod edge_graph;
+pub mod canvas;
 pub mod edges;
 pub mod field;
-pub mod fit;
-pub mod gmm;
-pub mod grabcut;
-pub mod grade;
 pub mod grid;
-pub mod guidance;
 pub mod imageops;
 pub mod letters;
-pub mod losses;
-pub mod mincut;
 pub mod optimize;
-pub mod quality;
-pub mod raster;
 pub mod rng;
 pub mod route;
-pub mod saliency;
-#[cfg(feature = "sds")]
-pub mod sds;
-pub mod stipple;
 pub mod subject;
 pub mod target;
-pub mod tour;
 
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
@@ -42,17 +38,14 @@ use sha2::{Digest, Sha256};
 use crate::curve::{CurveError, Urbs};
 use crate::drawing::made_for::MadeFor;
 use crate::drawing::{Drawing, Provenance};
-use guidance::{
+use optimize::guidance::{
     Combined, EdgeChamfer, EdgeWeights, Guidance, RasterGuidance, ToneMatch, WidthFromTone,
 };
+use optimize::raster::SoftRaster;
 use optimize::{DEFAULT_RADIUS_WEIGHT, OptimizeParams, RadiusLimit, StepReport};
-use raster::SoftRaster;
 use rng::Rng;
 use subject::{SubjectChoice, SubjectMethod};
 use target::{Target, TargetError};
-
-/// The font used for `--text` when none is given (Liberation Serif, SIL OFL 1.1).
-pub const DEFAULT_FONT: &[u8] = include_bytes!("../../fixtures/fonts/LiberationSerif-Regular.ttf");
 
 /// Errors of the generator.
 #[derive(Debug, thiserror::Error)]
@@ -305,7 +298,10 @@ pub fn load_target(
                     })?,
                     path.display().to_string(),
                 ),
-                None => (DEFAULT_FONT.to_vec(), "Liberation Serif".to_string()),
+                None => (
+                    crate::font::DEFAULT_FONT.to_vec(),
+                    "Liberation Serif".to_string(),
+                ),
             };
             let image = letters::render_text(text, &bytes)?;
             let label = format!("text {text:?} in {font_name}");
@@ -336,7 +332,7 @@ pub fn initialize(
 /// The route initialization: fragments chosen by `detail`, one route through them, its
 /// points every [`ROUTE_SPACING`] px as control points.
 pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs, GenerateError> {
-    let fragments = edge_graph::trace(target);
+    let fragments = edges::graph::trace(&target.edges, &target.strength);
     let lead = HORIZONTAL_LEAD;
     let route_ends = match ends {
         Ends::Free => route::RouteEnds::Free,
@@ -361,7 +357,7 @@ pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs,
         ));
     }
     target.keep_edges(chosen.iter().map(|&i| &fragments[i]));
-    let mut points = quality::resample(&line, ROUTE_SPACING);
+    let mut points = crate::geom::resample(&line, ROUTE_SPACING);
     if let Some(&last) = line.last()
         && points.last().is_none_or(|p| p.distance(last) > 1e-9)
     {
@@ -408,16 +404,23 @@ pub fn initial_curve(
     }
     let n = target.canvas.width as usize;
     let density = target.stipple_density();
-    let mut pts = stipple::stipple(&density, n, n, points, stipple::LLOYD_ITERATIONS, rng);
+    let mut pts = route::stipple::stipple(
+        &density,
+        n,
+        n,
+        points,
+        route::stipple::LLOYD_ITERATIONS,
+        rng,
+    );
     let curve = match ends {
         Ends::Free => {
-            let order = tour::open_path(&pts);
+            let order = route::tour::open_path(&pts);
             Urbs::new(order.iter().map(|&i| pts[i]).collect())?
         }
         Ends::Fixed { start, end } => {
             pts.push(target.frame.to_canvas(start));
             pts.push(target.frame.to_canvas(end));
-            let order = tour::path_between(&pts, pts.len() - 2, pts.len() - 1);
+            let order = route::tour::path_between(&pts, pts.len() - 2, pts.len() - 1);
             Urbs::clamped(order.iter().map(|&i| pts[i]).collect())?
         }
         Ends::Horizontal => {
@@ -429,7 +432,7 @@ pub fn initial_curve(
             // The tour runs from the inner ends of the lead-in to the lead-out.
             pts.push(start + DVec2::new(lead, 0.0));
             pts.push(end - DVec2::new(lead, 0.0));
-            let order = tour::path_between(&pts, pts.len() - 2, pts.len() - 1);
+            let order = route::tour::path_between(&pts, pts.len() - 2, pts.len() - 1);
             let interior = order[1..order.len() - 1].iter().map(|&i| pts[i]).collect();
             Urbs::horizontal_ends(start, interior, end, lead)?
         }
@@ -485,13 +488,13 @@ pub fn build_guidance(
             let p = params.sds.as_ref().ok_or_else(|| {
                 GenerateError::Parameter("SDS guidance needs --sds-model and --prompt".into())
             })?;
-            let model = sds::TorchScriptModel::load(&p.model, &p.prompt)
+            let model = optimize::sds::TorchScriptModel::load(&p.model, &p.prompt)
                 .map_err(|e| GenerateError::Guidance(e.to_string()))?;
             // The edge term keeps the line on the subject (the paper's depth ControlNet does
             // that there); the model adds what the prompt means.
             let sds = RasterGuidance {
                 raster,
-                loss: sds::Sds::new(model, p.scale, params.seed),
+                loss: optimize::sds::Sds::new(model, p.scale, params.seed),
                 weight: p.weight,
                 radius: 1.0,
             };
@@ -533,7 +536,7 @@ pub fn generate(
     crate::curve::simplify::remove_redundant(&mut curve, SIMPLIFY_TOLERANCE_PX, SIMPLIFY_PASSES);
     // Made for a machine: a last pass enforces its curvature limit, keeping the look.
     if let Some(limit) = optimize.radius_limit {
-        let fitted = fit::fit(&mut curve, limit, fit::FIT_STEPS, |r, c| {
+        let fitted = optimize::fit::fit(&mut curve, limit, optimize::fit::FIT_STEPS, |r, c| {
             events(Event::Step(r, c))
         });
         if fitted.is_break() {

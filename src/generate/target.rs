@@ -1,26 +1,25 @@
 //! From an image (or a letter) to what the optimizer aims at: the subject's mask on a 512²
 //! canvas, an edge map with its distance transform, and the mapping back to the image.
 //!
-//! The subject comes from [`subject`](super::subject) (alpha, a flat border's threshold, the
+//! The subject comes from [`subject`](crate::generate::subject) (alpha, a flat border's threshold, the
 //! colour model, or the user's mask), keeps every part of at least 2 % of its area, has its
 //! holes filled, and is cropped and scaled to fill 75 % of the canvas. The edges come from
-//! [`edges`](super::edges).
+//! [`edges`](crate::generate::edges).
 
 use std::path::{Path, PathBuf};
 
 use glam::DVec2;
 use image::{GrayImage, RgbaImage};
 
-use super::edge_graph::Fragment;
-use super::edges::{Edge, EdgeSettings, distance_to_edges, edge_map};
-use super::field::Field;
-use super::subject::{
+use crate::drawing::{Canvas, SourceFrame};
+use crate::generate::canvas::CANVAS;
+use crate::generate::edges::graph::Fragment;
+use crate::generate::edges::{Edge, EdgeSettings, distance_to_edges, edge_map};
+use crate::generate::field::Field;
+use crate::generate::subject::{
     SubjectChoice, SubjectMethod, mask_bounds, parts, sample_luminance, sample_mask, subject_mask,
 };
-use crate::drawing::{Canvas, SourceFrame};
 
-/// Canvas side in pixels (the paper's 512²).
-pub const CANVAS: usize = 512;
 /// Fraction of the canvas the subject's longer side fills.
 pub const FILL: f64 = 0.75;
 

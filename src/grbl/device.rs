@@ -916,8 +916,8 @@ impl Device {
         };
         // The word loop first, as for any line: a letter GRBL does not read, a word twice.
         for word in block.order.iter() {
-            let known =
-                matches!(word.letter, b'G' | b'M') || self.config.settings.axes.reads(word.letter);
+            let known = matches!(word.letter, b'G' | b'M')
+                || crate::gcode::parse::reads_word(self.config.settings.axes, word.letter);
             if !known {
                 return Err(20);
             }

@@ -8,6 +8,7 @@
 //! The profiles in `machines/` are compiled in, so `--machine NAME` works from anywhere;
 //! `--machine path/to/file.toml` reads any other.
 
+pub mod axes;
 pub mod paper;
 pub mod radius;
 mod validate;
@@ -157,7 +158,7 @@ pub struct GrblSettings {
     /// The axes the controller's build has (`"XYZ"`, the default; `"XYZA"` for a 4-axis
     /// build): a word for any other axis is refused, as the firmware refuses it (error:20).
     #[serde(default)]
-    pub axes: crate::gcode::parse::AxisLetters,
+    pub axes: axes::AxisLetters,
 }
 
 fn default_rx_buffer() -> usize {

@@ -22,9 +22,13 @@ const STITCH_SAGITTA_MM: f64 = 0.25;
 /// at a few bends of the fixtures).
 const SATIN_CLEARANCE_MM: f64 = 1.0;
 
+/// Share of the wire export's tolerance a straight feed may deviate from the curve: the rest
+/// is room for the quantization of angles. Here because the limit and the export must agree.
+pub const CHORD_SHARE: f64 = 0.6;
+
 /// The smallest radius (mm) `profile` follows: for a wire bender, feeds of its minimum length
 /// must stay within the export's chord tolerance (`tolerance_mm` shared by
-/// [`crate::export::wire::CHORD_SHARE`]) and turn no more than its pin's largest bend; for
+/// [`CHORD_SHARE`]) and turn no more than its pin's largest bend; for
 /// satin, the inner rail must not fold (half the width and a clearance); for running stitch, a
 /// stitch must not cut a bend by more than a thread's width. A laser or a pen follows any
 /// curve: 0.
@@ -35,7 +39,7 @@ pub fn min_radius_mm(profile: &Profile, stitch: Stitch, tolerance_mm: f64) -> f6
         Kind::Wire => {
             let w = profile.wire.as_ref().expect("wire profiles have [wire]");
             let f = w.min_feed_mm;
-            let chord = crate::export::wire::CHORD_SHARE * tolerance_mm;
+            let chord = CHORD_SHARE * tolerance_mm;
             let sagitta = f * f / (8.0 * chord);
             let pin = f / w.max_bend_deg.to_radians();
             MARGIN * sagitta.max(pin)

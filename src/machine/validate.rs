@@ -39,7 +39,7 @@ fn axes(field: &str, a: &Axes) -> Check {
 }
 
 /// An axis letter the controller's build has (`grbl.axes`).
-fn axis_letter(field: &str, s: &str, build: crate::gcode::parse::AxisLetters) -> Check {
+fn axis_letter(field: &str, s: &str, build: super::axes::AxisLetters) -> Check {
     match s.as_bytes() {
         [letter] if build.has(*letter) => Ok(()),
         [b'A'..=b'C'] => fail(

@@ -19,7 +19,7 @@ use sld::machine::Profile;
 use tokio_stream::StreamExt as _;
 use tokio_stream::wrappers::WatchStream;
 
-use super::machine::profile;
+use super::lookup::{allowed_port, profile};
 use super::{Failure, Shared, sse_event};
 
 /// The open connection and the machine it was opened for.
@@ -114,7 +114,7 @@ pub async fn connect(
             machine.kind.with_article()
         ))
     })?;
-    if !super::send::allowed_port(&studio, &request.port) {
+    if !allowed_port(&studio, &request.port) {
         return Err(Failure::bad(format!(
             "{:?} is not a serial port here",
             request.port

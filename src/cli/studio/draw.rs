@@ -21,6 +21,7 @@ use tokio::sync::watch;
 use tokio_stream::StreamExt as _;
 use tokio_stream::wrappers::WatchStream;
 
+use super::lookup::{option_args, stored};
 use super::{Failure, Shared, sse_event};
 
 /// Knobs of `sld generate` the page may set, by their command-line names.
@@ -193,40 +194,6 @@ struct GenerateLine {
     args: crate::cli::generate::Args,
 }
 
-/// `--name value` pairs (and bare `--flag`s for true) from the page's options, refusing any
-/// option not in `allowed`: no option that names a file can come from a client.
-pub fn option_args(
-    options: &serde_json::Map<String, serde_json::Value>,
-    allowed: &[&str],
-) -> Result<Vec<String>, Failure> {
-    let mut out = Vec::new();
-    for (key, value) in options {
-        if !allowed.contains(&key.as_str()) {
-            return Err(Failure::bad(format!(
-                "option {key:?} is not one the studio sets"
-            )));
-        }
-        let text = match value {
-            serde_json::Value::Bool(true) => {
-                out.push(format!("--{key}"));
-                continue;
-            }
-            serde_json::Value::Bool(false) | serde_json::Value::Null => continue,
-            serde_json::Value::Number(n) => n.to_string(),
-            serde_json::Value::String(s) if s.trim().is_empty() => continue,
-            serde_json::Value::String(s) => s.trim().to_string(),
-            other => {
-                return Err(Failure::bad(format!(
-                    "option {key:?}: {other} is not a value"
-                )));
-            }
-        };
-        // One `--key=value` word: a value such as `-5` is then the option's, not a flag.
-        out.push(format!("--{key}={text}"));
-    }
-    Ok(out)
-}
-
 /// `POST /api/draw`: starts a generation; answers its id at once.
 pub async fn start(
     State(studio): State<Shared>,
@@ -252,7 +219,7 @@ pub async fn start(
     argv.extend(["--output".to_string(), output.display().to_string()]);
     // `--for` takes a profile file too: only a built-in machine's name comes from a client.
     if let Some(machine) = request.options.get("for").and_then(|v| v.as_str()) {
-        super::machine::profile(machine)?;
+        super::lookup::profile(machine)?;
     }
     argv.extend(option_args(&request.options, &KNOBS)?);
     let line =
@@ -437,17 +404,6 @@ pub async fn image(
         _ => "image/bmp",
     };
     Ok(([(header::CONTENT_TYPE, kind)], bytes))
-}
-
-/// The stored drawing `id`.
-pub fn stored(studio: &Shared, id: u64) -> Result<PathBuf, Failure> {
-    studio
-        .drawings
-        .lock()
-        .expect("drawings")
-        .get(&id)
-        .map(|s| s.path.clone())
-        .ok_or_else(|| Failure::missing("drawing"))
 }
 
 /// `GET /api/drawings/{id}`: the `.sld.json` file, byte for byte.

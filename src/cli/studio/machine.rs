@@ -11,10 +11,10 @@ use clap::Parser as _;
 use serde::Deserialize;
 use serde_json::json;
 use sld::drawing::Drawing;
-use sld::export::gcode::{MarkRun, marked_length};
+use sld::export::runs::{MarkRun, marked_length};
 use sld::machine::{Kind, Profile};
 
-use super::draw::{self, option_args};
+use super::lookup::{option_args, profile, stored};
 use super::{Failure, Shared};
 
 /// Options of `sld export` for placement and the laser (or a plotter's pen) the page may set;
@@ -107,14 +107,6 @@ pub async fn threads() -> Json<serde_json::Value> {
     Json(json!(list))
 }
 
-/// A built-in profile by name (a client never names a profile file).
-pub fn profile(name: &str) -> Result<Profile, Failure> {
-    if !Profile::builtin_names().any(|n| n == name) {
-        return Err(Failure::bad(format!("{name:?} is not a built-in machine")));
-    }
-    Profile::load(name).map_err(Failure::bad)
-}
-
 #[derive(Deserialize)]
 pub struct MachineRequest {
     drawing: u64,
@@ -139,7 +131,7 @@ fn export_args(
     format: &str,
     output: &std::path::Path,
 ) -> Result<crate::cli::export::Args, Failure> {
-    let drawing = draw::stored(studio, request.drawing)?;
+    let drawing = stored(studio, request.drawing)?;
     let mut argv = vec![
         drawing.display().to_string(),
         "--format".into(),
@@ -167,7 +159,7 @@ pub async fn export(
         .clone()
         .ok_or_else(|| Failure::bad("give a format"))?;
     let id = studio.id();
-    let drawing = draw::stored(&studio, request.drawing)?;
+    let drawing = stored(&studio, request.drawing)?;
     let stem = drawing
         .file_name()
         .and_then(|n| n.to_str())
@@ -230,7 +222,7 @@ pub async fn view(
     };
     let scratch = studio.folder(studio.id())?.join("unused");
     let args = export_args(&studio, &request, format, &scratch)?;
-    let path = draw::stored(&studio, request.drawing)?;
+    let path = stored(&studio, request.drawing)?;
     let result = tokio::task::spawn_blocking(move || -> anyhow::Result<serde_json::Value> {
         let drawing = Drawing::read(&path)?;
         Ok(match profile.kind {
@@ -265,7 +257,7 @@ fn grbl_view(
         Err(e) => return json!({ "kind": kind, "bed": bed, "error": format!("{e:#}") }),
     };
     let settings = profile.grbl.expect("GRBL profiles have [grbl]");
-    let runs = sld::export::gcode::marked_runs(&profile, &text);
+    let runs = sld::export::runs::marked_runs(&profile, &text);
     let estimate = sld::estimate::estimate(&text, &settings, Some(settings.baud)).ok();
     json!({
         "kind": kind,

@@ -15,6 +15,7 @@
 
 mod connection;
 mod draw;
+mod lookup;
 mod machine;
 mod send;
 
@@ -76,6 +77,8 @@ pub struct Studio {
     drawings: Mutex<HashMap<u64, draw::Stored>>,
     connection: Mutex<Option<connection::Connection>>,
     send: send::Sender,
+    /// The studio's own virtual controller, when started from the page.
+    sim: Mutex<Option<sld::grbl::sim::Sim>>,
 }
 
 type Shared = Arc<Studio>;
@@ -97,6 +100,7 @@ impl Studio {
             drawings: Mutex::default(),
             connection: Mutex::default(),
             send: send::Sender::default(),
+            sim: Mutex::new(None),
         })
     }
 

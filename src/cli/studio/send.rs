@@ -27,22 +27,21 @@ use sha2::{Digest, Sha256};
 use sld::drawing::Drawing;
 use sld::grbl::job::Job;
 use sld::grbl::session::{JobEvent, JobRun};
-use sld::grbl::sim::Sim;
 use sld::grbl::stream::{Event, JobPlan, LaserModeNeed, StreamError};
 use sld::machine::{Kind, Profile};
 use tokio::sync::watch;
 use tokio_stream::StreamExt as _;
 use tokio_stream::wrappers::WatchStream;
 
-use super::draw::{self, option_args};
-use super::machine::{LASER_OPTIONS, WIRE_OPTIONS, profile};
+use super::lookup::profile;
+use super::lookup::{option_args, stored};
+use super::machine::{LASER_OPTIONS, WIRE_OPTIONS};
 use super::{Failure, Shared, sse_event};
 
-/// The last job (running or ended) and the studio's own simulator.
+/// The last job (running or ended).
 #[derive(Default)]
 pub struct Sender {
     run: Mutex<Option<Arc<Run>>>,
-    sim: Mutex<Option<Sim>>,
 }
 
 struct Run {
@@ -119,7 +118,7 @@ pub async fn ports(State(studio): State<Shared>) -> Json<serde_json::Value> {
     let mut list: Vec<String> = serialport::available_ports()
         .map(|ports| ports.into_iter().map(|p| p.port_name).collect())
         .unwrap_or_default();
-    if let Some(sim) = studio.send.sim.lock().expect("sim").as_ref() {
+    if let Some(sim) = studio.sim.lock().expect("sim").as_ref() {
         list.push(sim.path().to_string());
     }
     Json(json!(list))
@@ -151,7 +150,6 @@ pub async fn start_sim(
         return Err(Failure::bad("time_scale: between 0.01 and 1000"));
     }
     let ours = studio
-        .send
         .sim
         .lock()
         .expect("sim")
@@ -178,27 +176,8 @@ pub async fn start_sim(
     let line = SimLine::try_parse_from(&argv).map_err(|e| Failure::bad(super::clap_message(&e)))?;
     let (sim, _) = crate::cli::sim::start(&line.args)?;
     let port = sim.path().to_string();
-    *studio.send.sim.lock().expect("sim") = Some(sim);
+    *studio.sim.lock().expect("sim") = Some(sim);
     Ok(Json(json!({ "port": port })))
-}
-
-/// Whether `port` may be opened: a port the system lists, the studio's simulator, or a
-/// pseudo-terminal (`sld sim` in another terminal prints `/dev/pts/N`).
-pub fn allowed_port(studio: &Shared, port: &str) -> bool {
-    let pts = port
-        .strip_prefix("/dev/pts/")
-        .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
-    let ours = studio
-        .send
-        .sim
-        .lock()
-        .expect("sim")
-        .as_ref()
-        .is_some_and(|s| s.path() == port);
-    let listed = serialport::available_ports()
-        .map(|ports| ports.iter().any(|p| p.port_name == port))
-        .unwrap_or(false);
-    pts || ours || listed
 }
 
 #[derive(Deserialize)]
@@ -252,7 +231,7 @@ async fn make(studio: &Shared, request: &JobRequest) -> Result<Made, Failure> {
     let argv = option_args(&request.options, &allowed)?;
     let line = JobLine::try_parse_from(&argv).map_err(|e| Failure::bad(super::clap_message(&e)))?;
     let profile = line.laser.on_paper(profile).map_err(Failure::bad)?;
-    let path = draw::stored(studio, request.drawing)?;
+    let path = stored(studio, request.drawing)?;
     let drawing_id = request.drawing;
     let made = tokio::task::spawn_blocking(move || -> anyhow::Result<Made> {
         let drawing = Drawing::read(&path)?;
@@ -282,8 +261,8 @@ async fn make(studio: &Shared, request: &JobRequest) -> Result<Made, Failure> {
             .collect();
         // A servo pen's spindle is on while it travels: its marks are its pen-down runs.
         let marked = if profile.kind == Kind::Plotter {
-            let runs = sld::export::gcode::marked_runs(&profile, &text);
-            sld::export::gcode::marked_bounds(&runs)
+            let runs = sld::export::runs::marked_runs(&profile, &text);
+            sld::export::runs::marked_bounds(&runs)
                 .map(|(lo, hi)| ([lo[0], lo[1], 0.0], [hi[0], hi[1], 0.0]))
         } else {
             job.marked_bounds()

@@ -16,8 +16,9 @@ pub mod stitch;
 use glam::DVec2;
 
 use crate::drawing::Drawing;
-use crate::geom::{self, Placement};
 use crate::machine::{EmbroiderySettings, Hoop, Kind, Profile, ProfileError};
+use crate::place;
+use crate::place::Placement;
 
 pub use stitch::{StitchOptions, Style, Underlay};
 
@@ -160,7 +161,7 @@ pub enum EmbroideryError {
     #[error(transparent)]
     Profile(#[from] ProfileError),
     #[error(transparent)]
-    Place(#[from] geom::PlaceError),
+    Place(#[from] place::PlaceError),
     #[error("{profile} has no hoop named {name:?} (it has {known})")]
     NoHoop {
         profile: String,
@@ -217,7 +218,7 @@ fn centreline(
     drawing: &Drawing,
     placement: &Placement,
 ) -> Result<(Vec<DVec2>, Option<Vec<f64>>), EmbroideryError> {
-    let (to_mm, mm_per_px) = geom::mm_transform(drawing, placement)?;
+    let (to_mm, mm_per_px) = place::mm_transform(drawing, placement)?;
     // mm_transform is y up; embroidery keeps the image's y down.
     let to_mm = kurbo::Affine::scale_non_uniform(1.0, -1.0) * to_mm;
     let curve = &drawing.curve;
