@@ -236,6 +236,71 @@ fn every_fixture_has_its_key_features_on_the_image() {
     assert_eq!(images, 22);
 }
 
+/// A line drawn by hand round each of the 36 hearts of `hearts.png`, in order round the
+/// ring, each outline a radial trace from its centre 1.5 px inside its rim (the hearts are
+/// star-shaped about it; neighbours nearly touch), entered where it comes nearest the last,
+/// joined by straight bridges: what the amended bars must pass, and the old ones did not.
+#[test]
+fn a_hand_made_line_of_the_hearts_passes_the_bars_for_many_parts() {
+    use sld::generate::imageops::components;
+    let g = Grader::open(Path::new("fixtures/hearts.png")).unwrap();
+    let (labels, sizes) = components(&g.subject, g.width);
+    let parts: Vec<u32> = sizes.keys().copied().collect();
+    assert_eq!(parts.len(), 36);
+    let centre = DVec2::new(g.width as f64, g.height as f64) / 2.0;
+    let mut loops: Vec<(f64, Vec<DVec2>)> = parts
+        .iter()
+        .map(|&l| {
+            let pixels: Vec<DVec2> = (0..labels.len())
+                .filter(|&i| labels[i] == l)
+                .map(|i| DVec2::new((i % g.width) as f64 + 0.5, (i / g.width) as f64 + 0.5))
+                .collect();
+            let c = pixels.iter().copied().sum::<DVec2>() / pixels.len() as f64;
+            // The farthest pixel in each of 32 directions, 1.5 px in: the outline.
+            let mut far = [0.0f64; 32];
+            for p in &pixels {
+                let d = *p - c;
+                let k = ((d.y.atan2(d.x) / std::f64::consts::TAU * 32.0).round() as i64)
+                    .rem_euclid(32) as usize;
+                far[k] = far[k].max(d.length() - 1.5);
+            }
+            // Smoothed as a hand would, a quarter of each neighbour.
+            let outline: Vec<DVec2> = (0..32)
+                .map(|k| {
+                    let a = k as f64 / 32.0 * std::f64::consts::TAU;
+                    let r = 0.5 * far[k] + 0.25 * (far[(k + 31) % 32] + far[(k + 1) % 32]);
+                    c + DVec2::new(a.cos(), a.sin()) * r
+                })
+                .collect();
+            let round = (c - centre).y.atan2((c - centre).x);
+            (round, outline)
+        })
+        .collect();
+    loops.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut line: Vec<DVec2> = Vec::new();
+    for (_, outline) in loops {
+        let from = line.last().copied().unwrap_or(outline[0]);
+        let enter = (0..outline.len())
+            .min_by(|&a, &b| {
+                outline[a]
+                    .distance(from)
+                    .total_cmp(&outline[b].distance(from))
+            })
+            .unwrap();
+        line.extend((0..=outline.len()).map(|k| outline[(enter + k) % outline.len()]));
+    }
+    let tsp = g.grade(&g.tsp_art(1));
+    let d = g.grade(&line);
+    assert_eq!(d.required_parts, 36);
+    assert!(failures(&d, &tsp, &[]).is_empty(), "{d:?} against {tsp:?}");
+    // By the bars of one part, 36 outlines turn too much.
+    let one_part = Grade {
+        required_parts: 1,
+        ..d
+    };
+    assert!(failures(&one_part, &tsp, &[]).contains(&"turning"), "{d:?}");
+}
+
 #[test]
 fn images_without_alpha_are_graded_against_the_mask_beside_them() {
     assert_eq!(

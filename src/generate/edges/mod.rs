@@ -132,7 +132,6 @@ pub fn edge_map(
     // outlined too (holes too small to draw filled first); the outer outline is drawn always,
     // a hole's rim is a line chosen like the others.
     let body = fill_small_holes(opaque, n, MIN_HOLE_PX);
-    let mut hole_rims = vec![false; n * n];
     let outline: Vec<bool> = (0..n * n)
         .map(|i| {
             let (x, y) = (i % n, i / n);
@@ -143,11 +142,7 @@ pub fn edge_map(
                 return true;
             }
             let near = [i - 1, i + 1, i - n, i + n];
-            if near.iter().any(|&j| !mask[j]) {
-                return true;
-            }
-            hole_rims[i] = near.iter().any(|&j| !body[j]);
-            false
+            near.iter().any(|&j| !mask[j])
         })
         .collect();
     let pre = canny_pre_blur(gray, settings.sigma);
@@ -167,9 +162,11 @@ pub fn edge_map(
     let strokes = settings.strokes;
     let to_outline = distance_field(&contour, n);
     let (dark, dark_depth) = top_hat(gray, strokes, true);
+    let (dark, dark_dots) = without_dots(&dark, n);
     let dark_centre = thin(&dark, n);
     let to_dark = distance_field(&dark_centre, n);
     let (light, light_depth) = top_hat(gray, strokes, false);
+    let (light, light_dots) = without_dots(&light, n);
     let light_centre = thin(&light, n);
     let to_light = distance_field(&light_centre, n);
     // Ink is dark, but where light strokes are the larger part (white letters on a dark
@@ -204,8 +201,11 @@ pub fn edge_map(
         })
         .collect();
     let (labels, size) = components(&interior, n);
+    // A fragment touching the outline is kept however small, and so is a dot's rim.
+    let dots: Vec<bool> = (0..n * n).map(|i| dark_dots[i] || light_dots[i]).collect();
+    let near_dot = dilate(&dots, n, DOT_RIM_PX);
     let touches: std::collections::HashSet<u32> = (0..n * n)
-        .filter(|&i| labels[i] > 0 && near_contour[i])
+        .filter(|&i| labels[i] > 0 && (near_contour[i] || near_dot[i]))
         .map(|i| labels[i])
         .collect();
     // Sobel of a unit step blurred by σ: 8 · 255 / (σ √(2π)) per unit of luminance.
@@ -232,6 +232,36 @@ pub fn edge_map(
     }
     EdgeMap { kinds, strength }
 }
+
+/// `ink` without its dots, and the dots: pieces no longer than twice as wide (their centre line's length
+/// squared under twice their area), such as an eye, a nostril or a spot. A dot is not a stroke
+/// to draw along its centre (a speck of a line), but a shape to draw round: left out of the
+/// strokes, its rim stays a step of the edge map, a loop the route may choose.
+fn without_dots(ink: &[bool], n: usize) -> (Vec<bool>, Vec<bool>) {
+    let (labels, sizes) = components(ink, n);
+    let centre = thin(ink, n);
+    let mut length = std::collections::HashMap::new();
+    for i in 0..n * n {
+        if centre[i] {
+            *length.entry(labels[i]).or_insert(0usize) += 1;
+        }
+    }
+    let dot = |l: u32| {
+        let len = length.get(&l).copied().unwrap_or(0) as f64;
+        let area = sizes[&l] as f64;
+        area >= MIN_DOT_PX && len * len < 2.0 * area
+    };
+    let dots: Vec<bool> = (0..n * n)
+        .map(|i| labels[i] > 0 && dot(labels[i]))
+        .collect();
+    let rest = (0..n * n).map(|i| ink[i] && !dots[i]).collect();
+    (rest, dots)
+}
+
+/// Dots smaller than this (canvas px²) are specks, left as strokes of a point (dropped).
+const MIN_DOT_PX: f64 = 12.0;
+/// A step this near a dot (px) is its rim: kept however short.
+const DOT_RIM_PX: u8 = 2;
 
 /// A part of the subject thinner than `2 · LINE_ART_RADIUS` px is a stroke of ink.
 const LINE_ART_RADIUS: u8 = 6;
@@ -429,6 +459,38 @@ mod tests {
             0,
             "a 4 px outline is drawn once"
         );
+    }
+
+    #[test]
+    fn a_dot_inside_the_subject_is_drawn_round_not_lost_as_a_speck() {
+        // A black square subject with a white dot of radius 5 at its centre (a silhouette's
+        // eye): a light top-hat finds the dot, whose centre line is a point.
+        let n = CANVAS;
+        let inside = |x: usize, y: usize| (100..412).contains(&x) && (100..412).contains(&y);
+        let dot = |x: usize, y: usize| (x as f64 - 256.0).hypot(y as f64 - 256.0) <= 5.0;
+        let mut gray = Field::new(n, n);
+        for y in 0..n {
+            for x in 0..n {
+                gray.data[y * n + x] = match (inside(x, y), dot(x, y)) {
+                    (true, false) => 0.0,
+                    _ => 1.0,
+                };
+            }
+        }
+        let mask: Vec<bool> = (0..n * n).map(|i| inside(i % n, i / n)).collect();
+        let on_frame = vec![false; n * n];
+        let map = edge_map(&gray, &mask, &mask, &on_frame, EdgeSettings::DEFAULT);
+        // Edge pixels round the dot, 3–9 px from its centre, in every eighth of the turn.
+        let mut eighths = [false; 8];
+        for (i, k) in map.kinds.iter().enumerate() {
+            let (x, y) = ((i % n) as f64 - 256.0, (i / n) as f64 - 256.0);
+            let r = x.hypot(y);
+            if *k != Edge::None && (3.0..=9.0).contains(&r) {
+                let a = y.atan2(x).rem_euclid(std::f64::consts::TAU);
+                eighths[((a / std::f64::consts::TAU * 8.0) as usize).min(7)] = true;
+            }
+        }
+        assert_eq!(eighths, [true; 8], "the dot's rim");
     }
 
     #[test]
