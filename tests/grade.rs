@@ -437,8 +437,15 @@ fn sld_bench_generate_variants_grade_the_mirrored_and_smaller_picture() {
         // Graded against its own subject: the line stays on it.
         let outside: f64 = row.split('|').nth(8).unwrap().trim().parse().unwrap();
         assert!(outside < 0.05, "{row}");
+        // The horse's five key features, moved with the picture, are graded on every variant.
+        let features = row.split('|').nth(11).unwrap().trim();
+        assert!(
+            features.len() >= 3 && features[1..].starts_with("/5"),
+            "{row}"
+        );
     }
     assert!(text.contains("of 1 pass"), "{text}");
+    assert!(text.contains("of 5 key features drawn"), "{text}");
     assert!(text.contains("\nmirrored: "), "{text}");
     assert!(text.contains("\nat 70 %: "), "{text}");
 }

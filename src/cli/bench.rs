@@ -335,6 +335,7 @@ fn bench_generate(
     };
     let mut tallies = Vec::new();
     let (mut times, mut kept) = (Vec::new(), Vec::new());
+    let (mut drawn, mut marked) = (0, 0);
     let mut tiles = Vec::new();
     for &kind in kinds {
         let mut tally = Tally::default();
@@ -344,6 +345,8 @@ fn bench_generate(
             if kind == Variant::Original {
                 times.push(row.secs);
                 kept.push(row.kept);
+                drawn += row.features.0;
+                marked += row.features.1;
             }
             tally.add(row.pass, row.clip_art);
             tiles.extend(row.tile);
@@ -352,8 +355,8 @@ fn bench_generate(
     }
     let (_, originals) = tallies[0];
     println!(
-        "\n{} of {} pass ({} of {} clip art); median time {:.1} s; median share of the initial \
-         points kept {:.2}",
+        "\n{} of {} pass ({} of {} clip art); {drawn} of {marked} key features drawn; median time \
+         {:.1} s; median share of the initial points kept {:.2}",
         originals.passed,
         originals.images,
         originals.clip_art_passed,
@@ -477,6 +480,8 @@ impl Tally {
 struct Graded {
     pass: bool,
     clip_art: bool,
+    /// Key features drawn, of those marked.
+    features: (usize, usize),
     secs: f64,
     kept: f64,
     tile: Option<sld::drawing::sheet::Tile>,
@@ -583,6 +588,7 @@ fn grade_drawing(
     Ok(Graded {
         pass,
         clip_art: !g.target.is_photo(),
+        features: (drawn, feature_grades.len()),
         secs,
         kept: g.drawing.curve.len() as f64 / g.initial.len().max(1) as f64,
         tile,
