@@ -162,10 +162,12 @@ pub fn edge_map(
     let strokes = settings.strokes;
     let to_outline = distance_field(&contour, n);
     let (dark, dark_depth) = top_hat(gray, strokes, true);
+    let dark = without_rims(&dark, gray, true, n);
     let (dark, dark_dots) = without_dots(&dark, n);
     let dark_centre = thin(&dark, n);
     let to_dark = distance_field(&dark_centre, n);
     let (light, light_depth) = top_hat(gray, strokes, false);
+    let light = without_rims(&light, gray, false, n);
     let (light, light_dots) = without_dots(&light, n);
     let light_centre = thin(&light, n);
     let to_light = distance_field(&light_centre, n);
@@ -232,6 +234,35 @@ pub fn edge_map(
     }
     EdgeMap { kinds, strength }
 }
+
+/// `ink` (`dark` or light) without the pieces that line a wider part of its own tone: a
+/// top-hat of a disc or a blob wider than the structuring element leaves a pixel-wide ring
+/// at its antialiased rim, which is the shape's edge, not a stroke beside it. A piece goes
+/// when most of its pixels touch a pixel of the ink's tone that is not ink.
+fn without_rims(ink: &[bool], gray: &Field, dark: bool, n: usize) -> Vec<bool> {
+    let toned = |i: usize| {
+        let g = gray.data[i];
+        if dark { g < 0.5 } else { g > 0.5 }
+    };
+    let body: Vec<bool> = (0..n * n).map(|i| toned(i) && !ink[i]).collect();
+    let near_body = dilate(&body, n, 1);
+    let (labels, sizes) = components(ink, n);
+    let mut lining = std::collections::HashMap::new();
+    for i in 0..n * n {
+        if labels[i] > 0 && near_body[i] {
+            *lining.entry(labels[i]).or_insert(0usize) += 1;
+        }
+    }
+    (0..n * n)
+        .map(|i| {
+            let l = labels[i];
+            l > 0 && (lining.get(&l).copied().unwrap_or(0) as f64) < RIM_SHARE * sizes[&l] as f64
+        })
+        .collect()
+}
+
+/// The share of a piece of ink that lines a wider part of its tone, beyond which it is a rim.
+const RIM_SHARE: f64 = 0.5;
 
 /// `ink` without its dots, and the dots: pieces no longer than twice as wide (their centre line's length
 /// squared under twice their area), such as an eye, a nostril or a spot. A dot is not a stroke
@@ -491,6 +522,34 @@ mod tests {
             }
         }
         assert_eq!(eighths, [true; 8], "the dot's rim");
+    }
+
+    #[test]
+    fn a_wide_dark_disc_keeps_its_rim_as_an_edge() {
+        // A white square subject with an antialiased black disc of radius 16 (a cartoon's
+        // eye): the closing leaves a pixel-wide top-hat ring at its rim, which is the disc's
+        // edge, not a stroke that would hide it.
+        let n = CANVAS;
+        let inside = |x: usize, y: usize| (100..412).contains(&x) && (100..412).contains(&y);
+        let mut gray = Field::new(n, n);
+        for y in 0..n {
+            for x in 0..n {
+                let r = (x as f64 + 0.5 - 256.0).hypot(y as f64 + 0.5 - 256.0);
+                gray.data[y * n + x] = (r - 16.0 + 0.5).clamp(0.0, 1.0);
+            }
+        }
+        let mask: Vec<bool> = (0..n * n).map(|i| inside(i % n, i / n)).collect();
+        let on_frame = vec![false; n * n];
+        let map = edge_map(&gray, &mask, &mask, &on_frame, EdgeSettings::DEFAULT);
+        let mut eighths = [false; 8];
+        for (i, k) in map.kinds.iter().enumerate() {
+            let (x, y) = ((i % n) as f64 + 0.5 - 256.0, (i / n) as f64 + 0.5 - 256.0);
+            if *k != Edge::None && (13.0..=19.0).contains(&x.hypot(y)) {
+                let a = y.atan2(x).rem_euclid(std::f64::consts::TAU);
+                eighths[((a / std::f64::consts::TAU * 8.0) as usize).min(7)] = true;
+            }
+        }
+        assert_eq!(eighths, [true; 8], "the disc's rim");
     }
 
     #[test]
