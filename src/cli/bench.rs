@@ -122,6 +122,12 @@ pub struct GenerateKnobs {
     for_machine: Option<String>,
     #[arg(long, requires = "for_machine")]
     width_mm: Option<f64>,
+    /// The stitch it will be sewn with (with --for an embroidery machine), as `sld generate`.
+    #[arg(long, value_enum, default_value = "running", requires = "for_machine")]
+    style: super::generate::StitchArg,
+    /// Satin width, mm (with --style satin).
+    #[arg(long, default_value_t = 2.0, requires = "for_machine")]
+    satin_width_mm: f64,
 }
 
 impl GenerateKnobs {
@@ -131,8 +137,8 @@ impl GenerateKnobs {
             p.made_for = Some(super::generate::made_for(
                 machine,
                 width,
-                super::generate::StitchArg::Running,
-                2.0,
+                self.style,
+                self.satin_width_mm,
             )?);
         }
         if let Some(d) = self.detail {
