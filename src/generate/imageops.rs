@@ -90,11 +90,22 @@ pub fn components(on: &[bool], width: usize) -> (Vec<u32>, std::collections::Has
         Luma([u8::from(on[y as usize * width + x as usize])])
     });
     let labels = connected_components(&img, Connectivity::Eight, Luma([0u8])).into_raw();
-    let mut sizes = std::collections::HashMap::new();
-    for &l in labels.iter().filter(|&&l| l > 0) {
-        *sizes.entry(l).or_insert(0usize) += 1;
-    }
+    let sizes = count_by_label(&labels, |_| true);
     (labels, sizes)
+}
+
+/// How many pixels of each component (`labels` from [`components`]) satisfy `on`.
+pub fn count_by_label(
+    labels: &[u32],
+    on: impl Fn(usize) -> bool,
+) -> std::collections::HashMap<u32, usize> {
+    let mut counts = std::collections::HashMap::new();
+    for (i, &l) in labels.iter().enumerate() {
+        if l > 0 && on(i) {
+            *counts.entry(l).or_insert(0) += 1;
+        }
+    }
+    counts
 }
 
 /// Zhang–Suen thinning of a binary `n × n` image to 1-px centre lines (a blob's skeleton):

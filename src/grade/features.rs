@@ -52,13 +52,7 @@ impl FeatureGrade {
 
 /// Where an image's key features live: `features/NAME.json` beside it.
 pub fn features_path(image: &Path) -> PathBuf {
-    let stem = image.file_stem().unwrap_or_default();
-    image
-        .parent()
-        .unwrap_or(Path::new(""))
-        .join("features")
-        .join(stem)
-        .with_extension("json")
+    super::beside(image, "features", "json")
 }
 
 /// The key features of `image`, or `None` when it has no features file.
@@ -103,16 +97,14 @@ pub fn write_features(image: &Path, features: &[Feature]) -> Result<(), GradeErr
         features: features.to_vec(),
     };
     let text = serde_json::to_string(&file).expect("features serialize");
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(|e| GradeError::Features {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
-    }
-    crate::atomic::write(&path, text.as_bytes()).map_err(|e| GradeError::Features {
-        path,
+    let bad = |e: std::io::Error| GradeError::Features {
+        path: path.clone(),
         message: e.to_string(),
-    })
+    };
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(bad)?;
+    }
+    crate::atomic::write(&path, text.as_bytes()).map_err(bad)
 }
 
 /// The features moved by `map` (source px to source px), as an image changed alike moves them.

@@ -179,13 +179,19 @@ pub struct Grader {
 
 /// Where the grading mask of an image without alpha lives: `masks/NAME.png` beside it.
 pub fn mask_path(image: &Path) -> PathBuf {
+    beside(image, "masks", "png")
+}
+
+/// `FOLDER/NAME.EXT` in the folder of `image` (`NAME.*`): where a bench image's checked
+/// companions live.
+fn beside(image: &Path, folder: &str, extension: &str) -> PathBuf {
     let stem = image.file_stem().unwrap_or_default();
     image
         .parent()
         .unwrap_or(Path::new(""))
-        .join("masks")
+        .join(folder)
         .join(stem)
-        .with_extension("png")
+        .with_extension(extension)
 }
 
 /// An image and its grading subject (255 = subject): its alpha channel, or the checked mask
@@ -349,12 +355,18 @@ impl Grader {
     fn line_distance(&self, line: &[DVec2]) -> Field {
         let mut on_line = vec![false; self.width * self.height];
         for p in resample(line, 0.5) {
-            let (x, y) = (p.x.floor(), p.y.floor());
-            if x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height {
-                on_line[y as usize * self.width + x as usize] = true;
+            if let Some(i) = self.pixel(p) {
+                on_line[i] = true;
             }
         }
         distance_field(&on_line, self.width)
+    }
+
+    /// The index of the frame pixel holding `p` (frame px), `None` off the frame.
+    fn pixel(&self, p: DVec2) -> Option<usize> {
+        let (x, y) = (p.x.floor(), p.y.floor());
+        (x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height)
+            .then(|| y as usize * self.width + x as usize)
     }
 
     /// The frame's diagonal, px.
@@ -382,24 +394,10 @@ impl Grader {
         // Samples off the frame count as outside.
         let outside = fine
             .iter()
-            .filter(|p| {
-                let (x, y) = (p.x.floor(), p.y.floor());
-                !(x >= 0.0
-                    && y >= 0.0
-                    && (x as usize) < self.width
-                    && (y as usize) < self.height
-                    && self.near_subject[y as usize * self.width + x as usize])
-            })
+            .filter(|&&p| !self.pixel(p).is_some_and(|i| self.near_subject[i]))
             .count();
         let grid = PointGrid::new(&fine, 4.0);
-        let on_hairline = |p: DVec2| {
-            let (x, y) = (p.x.floor(), p.y.floor());
-            x >= 0.0
-                && y >= 0.0
-                && (x as usize) < self.width
-                && (y as usize) < self.height
-                && self.near_hairline[y as usize * self.width + x as usize]
-        };
+        let on_hairline = |p: DVec2| self.pixel(p).is_some_and(|i| self.near_hairline[i]);
         let (turn, _) = turning(&resample(line, 4.0));
         Grade {
             precision_px: precision,

@@ -8,8 +8,8 @@ pub mod graph;
 use crate::generate::canvas::CANVAS;
 use crate::generate::field::Field;
 use crate::generate::imageops::{
-    canny_of_pre_blurred, canny_pre_blur, components, dilate, distance_field, field_to_gray,
-    from_gray, sobel, thin, to_gray,
+    canny_of_pre_blurred, canny_pre_blur, components, count_by_label, dilate, distance_field,
+    field_to_gray, from_gray, sobel, thin, to_gray,
 };
 
 /// Kind of an edge pixel; each kind has its own weight in the coverage term.
@@ -247,12 +247,7 @@ fn without_rims(ink: &[bool], gray: &Field, dark: bool, n: usize) -> Vec<bool> {
     let body: Vec<bool> = (0..n * n).map(|i| toned(i) && !ink[i]).collect();
     let near_body = dilate(&body, n, 1);
     let (labels, sizes) = components(ink, n);
-    let mut lining = std::collections::HashMap::new();
-    for i in 0..n * n {
-        if labels[i] > 0 && near_body[i] {
-            *lining.entry(labels[i]).or_insert(0usize) += 1;
-        }
-    }
+    let lining = count_by_label(&labels, |i| near_body[i]);
     (0..n * n)
         .map(|i| {
             let l = labels[i];
@@ -264,19 +259,14 @@ fn without_rims(ink: &[bool], gray: &Field, dark: bool, n: usize) -> Vec<bool> {
 /// The share of a piece of ink that lines a wider part of its tone, beyond which it is a rim.
 const RIM_SHARE: f64 = 0.5;
 
-/// `ink` without its dots, and the dots: pieces no longer than twice as wide (their centre line's length
-/// squared under twice their area), such as an eye, a nostril or a spot. A dot is not a stroke
-/// to draw along its centre (a speck of a line), but a shape to draw round: left out of the
-/// strokes, its rim stays a step of the edge map, a loop the route may choose.
+/// `ink` without its dots, and the dots: pieces no longer than twice as wide (their centre
+/// line's length squared under twice their area), such as an eye, a nostril or a spot. A dot
+/// is not a stroke to draw along its centre (a speck of a line), but a shape to draw round:
+/// left out of the strokes, its rim stays a step of the edge map, a loop the route may choose.
 fn without_dots(ink: &[bool], n: usize) -> (Vec<bool>, Vec<bool>) {
     let (labels, sizes) = components(ink, n);
     let centre = thin(ink, n);
-    let mut length = std::collections::HashMap::new();
-    for i in 0..n * n {
-        if centre[i] {
-            *length.entry(labels[i]).or_insert(0usize) += 1;
-        }
-    }
+    let length = count_by_label(&labels, |i| centre[i]);
     let dot = |l: u32| {
         let len = length.get(&l).copied().unwrap_or(0) as f64;
         let area = sizes[&l] as f64;
@@ -318,12 +308,7 @@ fn stroke_outline(mask: &[bool], outline: &[bool], n: usize) -> (Vec<bool>, Vec<
     };
     let (wide, fat) = (opened(LINE_ART_RADIUS), opened(HAIRLINE_RADIUS));
     let (labels, sizes) = components(mask, n);
-    let mut thin_area = std::collections::HashMap::new();
-    for i in 0..n * n {
-        if mask[i] && !wide[i] {
-            *thin_area.entry(labels[i]).or_insert(0usize) += 1;
-        }
-    }
+    let thin_area = count_by_label(&labels, |i| !wide[i]);
     let line_art = |l: u32| {
         thin_area.get(&l).copied().unwrap_or(0) as f64 >= LINE_ART_FRACTION * sizes[&l] as f64
     };
@@ -492,6 +477,23 @@ mod tests {
         );
     }
 
+    /// Which eighths of the turn round the canvas centre hold an edge pixel at a distance in
+    /// `radii`, pixels taken at their corner plus `offset`.
+    fn rim_eighths(map: &EdgeMap, offset: f64, radii: std::ops::RangeInclusive<f64>) -> [bool; 8] {
+        let n = CANVAS;
+        let centre = n as f64 / 2.0;
+        let mut eighths = [false; 8];
+        for (i, k) in map.kinds.iter().enumerate() {
+            let x = (i % n) as f64 + offset - centre;
+            let y = (i / n) as f64 + offset - centre;
+            if *k != Edge::None && radii.contains(&x.hypot(y)) {
+                let a = y.atan2(x).rem_euclid(std::f64::consts::TAU);
+                eighths[((a / std::f64::consts::TAU * 8.0) as usize).min(7)] = true;
+            }
+        }
+        eighths
+    }
+
     #[test]
     fn a_dot_inside_the_subject_is_drawn_round_not_lost_as_a_speck() {
         // A black square subject with a white dot of radius 5 at its centre (a silhouette's
@@ -512,16 +514,11 @@ mod tests {
         let on_frame = vec![false; n * n];
         let map = edge_map(&gray, &mask, &mask, &on_frame, EdgeSettings::DEFAULT);
         // Edge pixels round the dot, 3–9 px from its centre, in every eighth of the turn.
-        let mut eighths = [false; 8];
-        for (i, k) in map.kinds.iter().enumerate() {
-            let (x, y) = ((i % n) as f64 - 256.0, (i / n) as f64 - 256.0);
-            let r = x.hypot(y);
-            if *k != Edge::None && (3.0..=9.0).contains(&r) {
-                let a = y.atan2(x).rem_euclid(std::f64::consts::TAU);
-                eighths[((a / std::f64::consts::TAU * 8.0) as usize).min(7)] = true;
-            }
-        }
-        assert_eq!(eighths, [true; 8], "the dot's rim");
+        assert_eq!(
+            rim_eighths(&map, 0.0, 3.0..=9.0),
+            [true; 8],
+            "the dot's rim"
+        );
     }
 
     #[test]
@@ -541,15 +538,11 @@ mod tests {
         let mask: Vec<bool> = (0..n * n).map(|i| inside(i % n, i / n)).collect();
         let on_frame = vec![false; n * n];
         let map = edge_map(&gray, &mask, &mask, &on_frame, EdgeSettings::DEFAULT);
-        let mut eighths = [false; 8];
-        for (i, k) in map.kinds.iter().enumerate() {
-            let (x, y) = ((i % n) as f64 + 0.5 - 256.0, (i / n) as f64 + 0.5 - 256.0);
-            if *k != Edge::None && (13.0..=19.0).contains(&x.hypot(y)) {
-                let a = y.atan2(x).rem_euclid(std::f64::consts::TAU);
-                eighths[((a / std::f64::consts::TAU * 8.0) as usize).min(7)] = true;
-            }
-        }
-        assert_eq!(eighths, [true; 8], "the disc's rim");
+        assert_eq!(
+            rim_eighths(&map, 0.5, 13.0..=19.0),
+            [true; 8],
+            "the disc's rim"
+        );
     }
 
     #[test]
