@@ -52,12 +52,16 @@ fn distance_to(line: &[DVec2], q: DVec2) -> f64 {
 #[test]
 fn the_route_visits_every_chosen_fragment_exactly_once() {
     let target = Target::from_file(Path::new("fixtures/zebra.png"), &SubjectChoice::Auto).unwrap();
-    let fragments = graph::trace(&target.edges, &target.strength);
+    let fragments = target.fragments();
     let chosen = route::select(
         &fragments,
         0.6,
         route::salience_bar(&target),
-        route::route_goal(route::tsp_art_length(&target), 0.6),
+        route::route_goal(
+            route::tsp_art_length(&target),
+            route::outline_length(&fragments),
+            0.6,
+        ),
     );
     assert!(chosen.len() > 20, "{} fragments chosen", chosen.len());
     let line = route::plan(&target, &fragments, &chosen, route::RouteEnds::Free);
@@ -337,8 +341,11 @@ fn sld_bench_route_times_the_parts_of_a_route_it_plans_to_its_goal() {
             .collect()
     };
     let (route, estimate, tour) = (pair(cells[5]), pair(cells[7]), pair(cells[8]));
-    // The goal is set by the estimate of TSP art, and the route comes within 2 % of it.
-    let goal = route::route_goal(estimate[0], GenerateParams::default().detail);
+    // The goal is set by the estimate of TSP art and the outline's length, and the curve
+    // the route becomes comes within 2 % of it.
+    let target = Target::from_file(Path::new("fixtures/zebra.png"), &SubjectChoice::Auto).unwrap();
+    let outline = route::outline_length(&target.fragments());
+    let goal = route::route_goal(estimate[0], outline, GenerateParams::default().detail);
     assert!((route[1] - goal).abs() <= 1.0, "{row}: goal {goal:.0}");
     assert!(
         (route[0] - goal).abs() <= 0.02 * goal,

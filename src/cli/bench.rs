@@ -602,11 +602,10 @@ fn grade_drawing(
 }
 
 fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
-    use generate::edges::graph;
     use generate::route;
     let params = GenerateParams::default();
     println!(
-        "| image | subject and lines (ms) | fragments | chosen | route length (goal) px | trace \
+        "| image | subject and lines (ms) | fragments | chosen | drawn length (goal) px | trace \
          (ms) | TSP art: estimate px (ms) | TSP art: tour px (ms) | estimate / tour | choose and \
          route (ms) |"
     );
@@ -618,7 +617,7 @@ fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
             generate::load_target(&Source::Image(image.clone()), &params.subject)?;
         let load_ms = started.elapsed().as_secs_f64() * 1e3;
         let started = Instant::now();
-        let fragments = graph::trace(&target.edges, &target.strength);
+        let fragments = target.fragments();
         let trace_ms = started.elapsed().as_secs_f64() * 1e3;
         let started = Instant::now();
         let goal = route::tsp_art_estimate(&target);
@@ -643,8 +642,8 @@ fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
              ({goal_ms:.0}) | {tsp_art:.0} ({tsp_ms:.0}) | {ratio:.3} | {route_ms:.1} |",
             fragments.len(),
             chosen.len(),
-            sld::curve::polyline_length(&line),
-            route::route_goal(goal, params.detail),
+            route::drawn_length(&line),
+            route::route_goal(goal, route::outline_length(&fragments), params.detail),
         );
     }
     sort_for_median(&mut ratios);

@@ -204,8 +204,6 @@ pub const SIMPLIFY_TOLERANCE_PX: f64 = 0.5;
 /// Passes of the removal (neighbours wait for the next pass); four are enough for the
 /// fixtures, whose drawings change no more after them.
 pub const SIMPLIFY_PASSES: usize = 4;
-/// Control points of a route's initial curve are this far apart (canvas px).
-pub const ROUTE_SPACING: f64 = 5.0;
 
 /// Final λ_sparse for photos. Their strokes are thin and scattered and hold the weights less
 /// than a clip-art outline does: with a tour at the default 1000, chelsea.png kept 14–32 of
@@ -330,9 +328,9 @@ pub fn initialize(
 }
 
 /// The route initialization: fragments chosen by `detail`, one route through them, its
-/// points every [`ROUTE_SPACING`] px as control points.
+/// points every [`route::ROUTE_SPACING`] px as control points.
 pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs, GenerateError> {
-    let fragments = edges::graph::trace(&target.edges, &target.strength);
+    let fragments = target.fragments();
     let lead = HORIZONTAL_LEAD;
     let route_ends = match ends {
         Ends::Free => route::RouteEnds::Free,
@@ -357,7 +355,7 @@ pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs,
         ));
     }
     target.keep_edges(chosen.iter().map(|&i| &fragments[i]));
-    let mut points = crate::geom::resample(&line, ROUTE_SPACING);
+    let mut points = crate::geom::resample(&line, route::ROUTE_SPACING);
     if let Some(&last) = line.last()
         && points.last().is_none_or(|p| p.distance(last) > 1e-9)
     {

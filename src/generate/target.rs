@@ -13,11 +13,14 @@ use image::{GrayImage, RgbaImage};
 
 use crate::drawing::{Canvas, SourceFrame};
 use crate::generate::canvas::CANVAS;
-use crate::generate::edges::graph::Fragment;
+use crate::generate::edges::graph::{Fragment, trace};
+use crate::generate::edges::shapes::closed_shapes;
 use crate::generate::edges::{Edge, EdgeSettings, distance_to_edges, edge_map};
 use crate::generate::field::Field;
+use crate::generate::imageops::distance_field;
 use crate::generate::subject::{
-    SubjectChoice, SubjectMethod, mask_bounds, parts, sample_luminance, sample_mask, subject_mask,
+    SubjectChoice, SubjectMethod, mask_bounds, parts, sample_channel, sample_luminance,
+    sample_mask, subject_mask,
 };
 
 /// Fraction of the canvas the subject's longer side fills.
@@ -60,6 +63,9 @@ pub struct Target {
     /// edges it passes instead of cutting across the paper (the oldcar's precision 0.6 →
     /// 0.5 px, the hand's bridges across its transparent palm 5.5 → 3.1 % outside).
     pub any_edge_distance: Field,
+    /// The closed shapes inside the subject as loops ([`closed_shapes`]), fragments the route
+    /// may choose beside the edge map's.
+    pub shapes: Vec<Fragment>,
 }
 
 /// The largest image sld draws from, pixels: 40 megapixels (a 16-bit RGBA image of that size
@@ -167,6 +173,7 @@ impl Target {
         let mut opaque = vec![false; n];
         let mut on_frame = vec![false; n];
         let mut gray = Field::new(CANVAS, CANVAS);
+        let mut colour = [0, 1, 2].map(|_| Field::new(CANVAS, CANVAS));
         let margin = 1.5 * scale.max(1.0);
         for y in 0..CANVAS {
             for x in 0..CANVAS {
@@ -181,6 +188,9 @@ impl Target {
                 // The real surroundings (not white) stay, so the subject's outline in a photo
                 // is not a false step; beyond the frame the border pixels repeat.
                 gray.data[i] = sample_luminance(image, src);
+                for (c, field) in colour.iter_mut().enumerate() {
+                    field.data[i] = sample_channel(image, src, c);
+                }
             }
         }
         let map = edge_map(
@@ -195,6 +205,18 @@ impl Target {
             },
         );
         let edge_distance = distance_to_edges(&map.kinds);
+        let outline: Vec<bool> = map.kinds.iter().map(|&k| k == Edge::Contour).collect();
+        // A photo's flat patches are few and its shapes are its texture's (not measured yet).
+        let shapes = if photo {
+            Vec::new()
+        } else {
+            closed_shapes(&colour, &canvas_mask, &map.ink, &outline)
+        };
+        let mut every_edge: Vec<bool> = map.kinds.iter().map(|&k| k != Edge::None).collect();
+        for &i in shapes.iter().flat_map(|s| &s.pixels) {
+            every_edge[i] = true;
+        }
+        let any_edge_distance = distance_field(&every_edge, CANVAS);
         Target {
             canvas: Canvas {
                 width: CANVAS as u32,
@@ -208,8 +230,9 @@ impl Target {
             gray,
             edges: map.kinds,
             strength: map.strength,
-            any_edge_distance: edge_distance.clone(),
+            any_edge_distance,
             edge_distance,
+            shapes,
         }
     }
 
@@ -236,6 +259,14 @@ impl Target {
                 (true, true) => 0.05 + 0.95 * (-0.5 * (d / 3.0).powi(2)).exp(),
             })
             .collect()
+    }
+
+    /// What a route may draw: the edge map traced into fragments ([`trace`]) and the closed
+    /// shapes' loops.
+    pub fn fragments(&self) -> Vec<Fragment> {
+        let mut fragments = trace(&self.edges, &self.strength);
+        fragments.extend(self.shapes.iter().cloned());
+        fragments
     }
 
     /// Narrows the edges to these fragments' pixels (each with its fragment's kind), so the

@@ -4,6 +4,7 @@
 //! worth drawing is the route's choice, by salience ([`crate::generate::route`]).
 
 pub mod graph;
+pub mod shapes;
 
 use crate::generate::canvas::CANVAS;
 use crate::generate::field::Field;
@@ -115,6 +116,8 @@ const INNER_SIDE_PX: f64 = 6.0;
 pub struct EdgeMap {
     pub kinds: Vec<Edge>,
     pub strength: Vec<f32>,
+    /// The strokes' ink, drawn along their centre lines (not round, as a shape is).
+    pub ink: Vec<bool>,
 }
 
 /// The edge map: the 1-px mask contour (section 10 of the method) except where the mask is
@@ -188,7 +191,8 @@ pub fn edge_map(
         }
         stroke_ink[i] = (dark[i] && dark_kept) || (light[i] && light_kept);
     }
-    let stroke_ink = dilate(&stroke_ink, n, STEP_NEAR_STROKE);
+    let ink = stroke_ink;
+    let stroke_ink = dilate(&ink, n, STEP_NEAR_STROKE);
     // A step at a stroke's ink is the side of a line drawn there: of a stroke's centre line,
     // or of the outline that draws a contour's ink — unless it lies [`INNER_SIDE_PX`] or more
     // from the outline with no centre line near, the inner side of a thick frame.
@@ -232,7 +236,11 @@ pub fn edge_map(
             }
         }
     }
-    EdgeMap { kinds, strength }
+    EdgeMap {
+        kinds,
+        strength,
+        ink,
+    }
 }
 
 /// `ink` (`dark` or light) without the pieces that line a wider part of its own tone: a

@@ -150,22 +150,36 @@ const PHOTO_MIN_SALIENCE: f64 = 12.0;
 /// sparse line is about half as long as TSP art of the same subject (Kaplan & Bosch: 1,000
 /// stipples spread by darkness `(1 − gray)²`, relaxed by 30 Lloyd steps, one tour), so the goal
 /// is that tour's length ([`tsp_art_estimate`] in a run) times `detail` times [`ROUTE_SHARE`],
-/// and unlimited at 1.
-pub fn route_goal(tsp_art: f64, detail: f64) -> f64 {
+/// and unlimited at 1. A subject whose outline alone is about that long (a daisy's 22
+/// petals, 36 hearts) would be its outline and nothing inside — the flower without its
+/// centre — so the goal is at least the outline (`outline`, px) and [`INTERIOR_SHARE`] ×
+/// `detail` of it more, as the length bar allows 1.25 × the parts' outlines.
+pub fn route_goal(tsp_art: f64, outline: f64, detail: f64) -> f64 {
     if detail >= 1.0 {
         return f64::INFINITY;
     }
-    ROUTE_SHARE * tsp_art * detail
+    (ROUTE_SHARE * tsp_art * detail).max(outline * (1.0 + INTERIOR_SHARE * detail))
 }
 
-/// The route's length against TSP art's times `detail`: the optimizer shortens a route by
-/// 0–17 % (less since the line is attracted to every edge of the image: a bridge follows
-/// edges instead of being pulled straight), so a route of 0.56 TSP art at the default detail
-/// ends at 0.47–0.50 of it, just under the half a sparse line may take. At 1.06 the bicycle's
-/// recall stayed at 8.9 px and the zebra's at 10.3; at 1.11 the hand ends under its length
-/// at every seed but the zebra misses recall (8.5 px). (Tuned on the exact tour; on the
-/// estimate, see [`TOUR_PER_NEIGHBOUR`].)
-pub const ROUTE_SHARE: f64 = 1.12;
+/// The least share of the outline's length (at detail 1) a route spends inside the subject.
+const INTERIOR_SHARE: f64 = 0.4;
+
+/// The summed length (px) of the outline's fragments.
+pub fn outline_length(fragments: &[Fragment]) -> f64 {
+    fragments
+        .iter()
+        .filter(|f| f.kind == Edge::Contour)
+        .map(|f| f.length)
+        .sum()
+}
+
+/// The drawn length ([`drawn_length`], the curve a route becomes) against TSP art's times
+/// `detail`: the optimizer changes that curve's length by only 0–4 %, so the goal is set on
+/// it, not on the route, which the curve cuts 4–16 % shorter (more where the route is many
+/// short strokes). At 0.98 of the estimate, 13 of 22 fixtures pass (BENCHMARKS.md, eighth
+/// run); 0.96 and 1.0 passed fewer, and the old goal of 1.12 on the route's own length
+/// passed as many but drew the truck and the sign over their length bar.
+pub const ROUTE_SHARE: f64 = 0.98;
 
 /// Chooses the fragments ([`select`]) and plans the route through them ([`plan`]) so that the
 /// route's length — fragments and the bridges between them — meets [`route_goal`]. The
@@ -182,18 +196,26 @@ pub fn choose_and_plan(
     detail: f64,
     ends: RouteEnds,
 ) -> (Vec<usize>, Vec<DVec2>) {
-    let goal = route_goal(tsp_art, detail);
+    let goal = route_goal(tsp_art, outline_length(fragments), detail);
     let length_of = |chosen: &[usize]| chosen.iter().map(|&i| fragments[i].length).sum::<f64>();
     let bar = salience_bar(target);
     let mut chosen = select(fragments, detail, bar, (1.0 - BRIDGE_SHARE) * goal);
     let mut line = plan(target, fragments, &chosen, ends);
     for _ in 0..REPLAN_ROUNDS {
-        let length = crate::curve::polyline_length(&line);
-        if !goal.is_finite() || (length - goal).abs() <= GOAL_TOLERANCE * goal {
+        let drawn = drawn_length(&line);
+        if !goal.is_finite() || (drawn - goal).abs() <= GOAL_TOLERANCE * goal {
             break;
         }
+        // The selection counts the route's own length: the goal in those terms is the goal
+        // over the curve's share of it, the bridges as the last plan measured them.
+        let length = crate::curve::polyline_length(&line);
         let bridges = (length - length_of(&chosen)).max(0.0);
-        let again = select(fragments, detail, bar, goal - bridges);
+        let again = select(
+            fragments,
+            detail,
+            bar,
+            goal * length / drawn.max(1.0) - bridges,
+        );
         if again == chosen {
             break;
         }
@@ -201,6 +223,23 @@ pub fn choose_and_plan(
         line = plan(target, fragments, &chosen, ends);
     }
     (chosen, line)
+}
+
+/// Control points of a route's initial curve are this far apart (canvas px).
+pub const ROUTE_SPACING: f64 = 5.0;
+
+/// The length of the curve a route becomes: the uniform B-spline whose control points lie
+/// on it every [`ROUTE_SPACING`] px. It cuts the corners of the pixel chains and of every
+/// turn, so it is 4–16 % shorter than the route (the astronaut's many short strokes the
+/// most), and the optimizer changes it by only 0–4 % more: the length a drawing ends at is
+/// the curve's, not the route's.
+pub fn drawn_length(line: &[DVec2]) -> f64 {
+    let points = crate::geom::resample(line, ROUTE_SPACING);
+    if points.len() < crate::curve::MIN_POINTS {
+        return crate::curve::polyline_length(line);
+    }
+    crate::curve::Urbs::new(points)
+        .map_or_else(|_| crate::curve::polyline_length(line), |c| c.length())
 }
 
 /// The bridges' assumed share of the route before one has been planned.

@@ -320,6 +320,14 @@ pub fn sample_luminance(image: &RgbaImage, p: DVec2) -> f64 {
     })
 }
 
+/// Bilinear value (0–1) of colour channel `c` (0 red, 1 green, 2 blue) at source position
+/// `p`, the image composited on white; beyond the image the border pixels repeat.
+pub fn sample_channel(image: &RgbaImage, p: DVec2, c: usize) -> f64 {
+    bilinear(p, image.width(), image.height(), Outside::Clamp, |x, y| {
+        f64::from(colour::over_white(image.get_pixel(x, y).0)[c]) / 255.0
+    })
+}
+
 /// Bilinear mask value (0–1) at source position `p`, 0 outside the image.
 pub fn sample_mask(mask: &GrayImage, p: DVec2) -> f64 {
     bilinear(p, mask.width(), mask.height(), Outside::Zero, |x, y| {

@@ -1,0 +1,356 @@
+//! Closed shapes: the flat patches of colour inside the subject that a person draws round —
+//! an eye, a spot, a headlight, a windshield, a flower's centre, and the subject's holes (the
+//! paper inside a line-art window) — each as ONE loop along its rim.
+//!
+//! The edge map finds such a rim as steps and stroke sides, which the tracing cuts into short
+//! pieces wherever another edge meets it (the headlight's rim into pieces under the 40 px a
+//! fragment needs), and on luminance alone, where a yellow centre on white petals or a black
+//! window frame on a dark blue cab is no step at all. A shape is found on colour instead: a
+//! region of flat pixels (colour gradient under [`FLAT_PER_PX`]) joined where neighbours
+//! differ by at most [`JOIN_STEP`] — so a gradient fill is one region, but the soft ramp
+//! where it meets its frame is not a bridge to the next — of a drawable size, compact (not a
+//! stripe: strokes are drawn along their centre lines, and a region mostly of a stroke's ink
+//! is left to it), off the outline, and standing out from its surroundings by
+//! [`MIN_CONTRAST`]. Its loop is the region's outer border (holes filled), grown back by the
+//! pixel the flat test takes off an antialiased rim.
+//!
+//! Photos are left out: their flat patches are few and small, and their shapes not measured.
+
+use std::collections::VecDeque;
+
+use glam::DVec2;
+use image::{GrayImage, Luma};
+
+use super::Edge;
+use super::graph::Fragment;
+use crate::generate::field::Field;
+use crate::generate::imageops::{components, dilate, distance_field};
+
+/// A pixel is flat when no channel's gradient (0–1 per px, at σ = 1 px) exceeds the level;
+/// shapes are found at the first level, then at the second where the first found none. At
+/// 6/255 the truck's windshield, a gradient fill, is one region that stops at its frame; at
+/// 10/255 it ran round the frame's soft corner into the side window and was no shape. The
+/// daisy's yellow centre, a radial gradient of 6.7/255 per px, is flat only at 12/255.
+const FLAT_PER_PX: [f64; 2] = [6.0 / 255.0, 12.0 / 255.0];
+/// A region at the second level lying this much or more inside a shape already found is
+/// that shape again.
+const MAX_COVERED: f64 = 0.3;
+/// Flat neighbours join when no channel differs by more than this (0–1).
+const JOIN_STEP: f64 = 10.0 / 255.0;
+/// The smallest shape (canvas px²): an eye of 7 px.
+const MIN_SHAPE_PX: usize = 40;
+/// The largest shape, a share of the subject's area: a window, not a whole body panel.
+const MAX_SHAPE_SHARE: f64 = 0.08;
+/// The least compactness 4πA/P² (a disc 1, a 3:1 rectangle 0.59, a stripe 6 px by 60 0.3).
+const MIN_COMPACTNESS: f64 = 0.3;
+/// The least inner radius (px): a region thinner than this is a sliver between edges.
+const MIN_INRADIUS: f64 = 2.5;
+/// How far the shape's colour must stand from its surroundings' (0–1, see [`contrast`]).
+const MIN_CONTRAST: f64 = 40.0 / 255.0;
+/// The ring (px from the grown shape) whose colour the shape is measured against: beyond
+/// the pixel of antialiasing the grown rim leaves.
+const RING: (f64, f64) = (2.0, 4.0);
+/// A shape whose rim lies along the outline for more than this share is the subject's own
+/// edge, which the outline draws.
+const MAX_ON_OUTLINE: f64 = 0.3;
+/// A shape that is mostly a stroke's ink is drawn along the stroke's centre line instead.
+const MAX_INK_SHARE: f64 = 0.5;
+
+/// The closed shapes of the subject as loops (kind [`Edge::Line`], strength its contrast).
+/// `colour` is the canvas' red, green and blue (composited on white), `mask` the subject with
+/// its holes filled, `ink` the strokes drawn along their centre lines, `outline` the
+/// subject's outline pixels.
+pub fn closed_shapes(
+    colour: &[Field; 3],
+    mask: &[bool],
+    ink: &[bool],
+    outline: &[bool],
+) -> Vec<Fragment> {
+    let n = colour[0].width;
+    let gradient: Vec<Vec<f64>> = colour
+        .iter()
+        .map(|c| crate::generate::imageops::sobel(&c.blur(1.0)))
+        .collect();
+    let area = mask.iter().filter(|&&m| m).count() as f64;
+    let near_outline = dilate(outline, n, 2);
+    let mut shapes: Vec<Fragment> = Vec::new();
+    let mut covered = vec![false; n * n];
+    for level in FLAT_PER_PX {
+        // Sobel's magnitude on 0–255 is 8 × 255 per unit of value per px.
+        let flat: Vec<bool> = (0..n * n)
+            .map(|i| mask[i] && gradient.iter().all(|g| g[i] / (8.0 * 255.0) <= level))
+            .collect();
+        let share =
+            |r: &[usize], on: &[bool]| r.iter().filter(|&&i| on[i]).count() as f64 / r.len() as f64;
+        let found: Vec<(Fragment, Vec<usize>)> = flat_regions(colour, &flat, n)
+            .into_iter()
+            .filter(|r| r.len() >= MIN_SHAPE_PX && r.len() as f64 <= MAX_SHAPE_SHARE * area)
+            .filter(|r| share(r, ink) < MAX_INK_SHARE && share(r, &covered) < MAX_COVERED)
+            .filter_map(|r| shape_loop(&r, colour, mask, &near_outline, n))
+            .collect();
+        for (shape, inside) in found {
+            for i in inside {
+                covered[i] = true;
+            }
+            shapes.push(shape);
+        }
+    }
+    shapes
+}
+
+/// The flat pixels in regions: 4-connected, neighbours within [`JOIN_STEP`] on every channel.
+fn flat_regions(colour: &[Field; 3], flat: &[bool], n: usize) -> Vec<Vec<usize>> {
+    let joins = |a: usize, b: usize| {
+        colour
+            .iter()
+            .all(|c| (c.data[a] - c.data[b]).abs() <= JOIN_STEP)
+    };
+    let mut seen = vec![false; n * n];
+    let mut regions = Vec::new();
+    let mut queue = VecDeque::new();
+    for start in 0..n * n {
+        if !flat[start] || seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        queue.push_back(start);
+        let mut region = Vec::new();
+        while let Some(i) = queue.pop_front() {
+            region.push(i);
+            let (x, y) = (i % n, i / n);
+            let near = [
+                (x > 0).then(|| i - 1),
+                (x + 1 < n).then(|| i + 1),
+                (y > 0).then(|| i - n),
+                (y + 1 < n).then(|| i + n),
+            ];
+            for j in near.into_iter().flatten() {
+                if flat[j] && !seen[j] && joins(i, j) {
+                    seen[j] = true;
+                    queue.push_back(j);
+                }
+            }
+        }
+        regions.push(region);
+    }
+    regions
+}
+
+/// The loop round one region, if it is a shape to draw: its holes filled and grown back by
+/// the pixel its flat test took off the rim, compact, thick enough, off the outline and
+/// standing out from its surroundings; with the loop, the canvas pixels it encloses.
+fn shape_loop(
+    region: &[usize],
+    colour: &[Field; 3],
+    mask: &[bool],
+    near_outline: &[bool],
+    n: usize,
+) -> Option<(Fragment, Vec<usize>)> {
+    const MARGIN: usize = 7;
+    let (mut x0, mut y0, mut x1, mut y1) = (n, n, 0, 0);
+    for &i in region {
+        let (x, y) = (i % n, i / n);
+        (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+    }
+    let (x0, y0) = (x0.saturating_sub(MARGIN), y0.saturating_sub(MARGIN));
+    let (x1, y1) = ((x1 + MARGIN).min(n - 1), (y1 + MARGIN).min(n - 1));
+    let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+    let local = |i: usize| (i / n - y0) * w + (i % n - x0);
+    let global = |k: usize| (k / w + y0) * n + (k % w + x0);
+    let mut own = vec![false; w * h];
+    for &i in region {
+        own[local(i)] = true;
+    }
+    let filled = fill_holes(&own, w, h);
+    let grown: Vec<bool> = dilate(&filled, w, 1)
+        .into_iter()
+        .enumerate()
+        .map(|(k, g)| g && mask[global(k)])
+        .collect();
+    let rim = outer_contour(&grown, w, h)?;
+    let mut points: Vec<DVec2> = rim
+        .iter()
+        .map(|&k| DVec2::new((k % w + x0) as f64 + 0.5, (k / w + y0) as f64 + 0.5))
+        .collect();
+    points.push(points[0]);
+    let length: f64 = points.windows(2).map(|p| p[0].distance(p[1])).sum();
+    let area = grown.iter().filter(|&&g| g).count() as f64;
+    if 4.0 * std::f64::consts::PI * area / (length * length) < MIN_COMPACTNESS {
+        return None;
+    }
+    let inradius = distance_field(&grown.iter().map(|&g| !g).collect::<Vec<_>>(), w)
+        .data
+        .into_iter()
+        .fold(0.0, f64::max);
+    if inradius < MIN_INRADIUS {
+        return None;
+    }
+    let on_outline = rim.iter().filter(|&&k| near_outline[global(k)]).count() as f64;
+    if on_outline > MAX_ON_OUTLINE * rim.len() as f64 {
+        return None;
+    }
+    let contrast = contrast(&grown, region, colour, w, global);
+    if contrast < MIN_CONTRAST {
+        return None;
+    }
+    let inside = (0..grown.len()).filter(|&k| grown[k]).map(global).collect();
+    let shape = Fragment {
+        pixels: rim.iter().map(|&k| global(k)).collect(),
+        points,
+        kind: Edge::Line,
+        strength: contrast.min(1.0),
+        length,
+        closed: true,
+    };
+    Some((shape, inside))
+}
+
+/// The largest, over the channels, of the mean difference between the ring [`RING`] px
+/// outside a region's (grown) shape and the region's mean colour: a line-art window's
+/// frame, a thin dark line with paper beyond, counts as the share of the ring it fills, `w` wide; `global` maps the crop's pixels to the canvas.
+fn contrast(
+    shape: &[bool],
+    region: &[usize],
+    colour: &[Field; 3],
+    w: usize,
+    global: impl Fn(usize) -> usize,
+) -> f64 {
+    let to_shape = distance_field(shape, w);
+    let ring: Vec<usize> = (0..shape.len())
+        .filter(|&k| (RING.0..=RING.1).contains(&to_shape.data[k]))
+        .map(global)
+        .collect();
+    if ring.is_empty() {
+        return 0.0;
+    }
+    colour
+        .iter()
+        .map(|c| {
+            let own = region.iter().map(|&i| c.data[i]).sum::<f64>() / region.len() as f64;
+            ring.iter().map(|&i| (c.data[i] - own).abs()).sum::<f64>() / ring.len() as f64
+        })
+        .fold(0.0, f64::max)
+}
+
+/// `on` (`w` wide) with its holes — unset regions not touching the border — set.
+fn fill_holes(on: &[bool], w: usize, h: usize) -> Vec<bool> {
+    let off: Vec<bool> = on.iter().map(|&v| !v).collect();
+    let (labels, _) = components(&off, w);
+    let border: std::collections::HashSet<u32> = (0..on.len())
+        .filter(|&k| {
+            let (x, y) = (k % w, k / w);
+            x == 0 || y == 0 || x + 1 == w || y + 1 == h
+        })
+        .map(|k| labels[k])
+        .collect();
+    (0..on.len())
+        .map(|k| on[k] || !border.contains(&labels[k]))
+        .collect()
+}
+
+/// The longest outer boundary of `on` (`w` × `h`) as its pixels in order (Suzuki–Abe border
+/// following, imageproc's `find_contours`).
+fn outer_contour(on: &[bool], w: usize, h: usize) -> Option<Vec<usize>> {
+    use imageproc::contours::{BorderType, find_contours};
+    let img = GrayImage::from_fn(w as u32, h as u32, |x, y| {
+        Luma([u8::from(on[y as usize * w + x as usize])])
+    });
+    find_contours::<i32>(&img)
+        .into_iter()
+        .filter(|c| c.border_type == BorderType::Outer && c.points.len() >= 4)
+        .max_by_key(|c| c.points.len())
+        .map(|c| {
+            c.points
+                .iter()
+                .map(|p| p.y as usize * w + p.x as usize)
+                .collect()
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::canvas::CANVAS;
+
+    /// A grey square subject (100–412) holding, in colours of nearly equal luminance, a blue
+    /// ellipse (semi-axes 40 × 22 at 200, 200), a blue stripe 5 px wide and 150 long, and a
+    /// blue bar lining the subject's right side.
+    fn scene() -> ([Field; 3], Vec<bool>, Vec<bool>) {
+        let n = CANVAS;
+        let inside = |x: f64, y: f64| (100.0..412.0).contains(&x) && (100.0..412.0).contains(&y);
+        let ellipse =
+            |x: f64, y: f64| ((x - 200.0) / 40.0).powi(2) + ((y - 200.0) / 22.0).powi(2) <= 1.0;
+        let stripe = |x: f64, y: f64| (150.0..300.0).contains(&x) && (330.0..335.0).contains(&y);
+        let bar = |x: f64, y: f64| (380.0..412.0).contains(&x) && (150.0..350.0).contains(&y);
+        let mut colour = [0, 1, 2].map(|_| Field::new(n, n));
+        for y in 0..n {
+            for x in 0..n {
+                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                let rgb = if !inside(px, py) {
+                    [1.0, 1.0, 1.0]
+                } else if ellipse(px, py) || stripe(px, py) || bar(px, py) {
+                    [0.25, 0.45, 1.0]
+                } else {
+                    [0.45, 0.45, 0.45]
+                };
+                for c in 0..3 {
+                    colour[c].data[y * n + x] = rgb[c];
+                }
+            }
+        }
+        let mask: Vec<bool> = (0..n * n)
+            .map(|i| inside((i % n) as f64 + 0.5, (i / n) as f64 + 0.5))
+            .collect();
+        let outline: Vec<bool> = (0..n * n)
+            .map(|i| {
+                let (x, y) = (i % n, i / n);
+                mask[i] && (x == 100 || x == 411 || y == 100 || y == 411)
+            })
+            .collect();
+        (colour, mask, outline)
+    }
+
+    #[test]
+    fn a_patch_of_colour_is_one_loop_round_its_rim_and_a_stripe_is_none() {
+        let (colour, mask, outline) = scene();
+        let ink = vec![false; mask.len()];
+        let shapes = closed_shapes(&colour, &mask, &ink, &outline);
+        assert_eq!(shapes.len(), 1, "only the ellipse: {} shapes", shapes.len());
+        let loop_ = &shapes[0];
+        assert!(loop_.closed && loop_.kind == Edge::Line);
+        assert_eq!(loop_.points.first(), loop_.points.last());
+        // Every point on the ellipse's rim, within 2.5 px: the loop runs through the centres
+        // of the shape's own rim pixels, which the flat test (σ = 1 px) leaves up to 2 px in
+        // from a sharp step.
+        for p in &loop_.points {
+            let (u, v) = ((p.x - 200.0) / 40.0, (p.y - 200.0) / 22.0);
+            let r = u.hypot(v);
+            let off = (r - 1.0).abs() * 22.0;
+            assert!(off <= 2.5, "{p} is {off:.1} px off the rim");
+        }
+        // Round the whole ellipse: its length within 10 % of the perimeter (Ramanujan).
+        let (a, b) = (40.0f64, 22.0f64);
+        let h = ((a - b) / (a + b)).powi(2);
+        let perimeter =
+            std::f64::consts::PI * (a + b) * (1.0 + 3.0 * h / (10.0 + (4.0 - 3.0 * h).sqrt()));
+        assert!(
+            (loop_.length / perimeter - 1.0).abs() < 0.1,
+            "{} of {perimeter:.0}",
+            loop_.length
+        );
+        assert!(loop_.strength > 0.4, "contrast {}", loop_.strength);
+    }
+
+    #[test]
+    fn a_patch_that_is_a_strokes_ink_is_left_to_the_stroke() {
+        let (colour, mask, outline) = scene();
+        let n = CANVAS;
+        let ellipse_ink: Vec<bool> = (0..n * n)
+            .map(|i| {
+                let (x, y) = ((i % n) as f64 + 0.5, (i / n) as f64 + 0.5);
+                ((x - 200.0) / 40.0).powi(2) + ((y - 200.0) / 22.0).powi(2) <= 1.0
+            })
+            .collect();
+        assert!(closed_shapes(&colour, &mask, &ellipse_ink, &outline).is_empty());
+    }
+}
