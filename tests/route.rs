@@ -2,7 +2,9 @@
 //! route visits every chosen fragment exactly once, a two-part image is drawn in both parts,
 //! a thin bar is drawn as its outline, the line is attracted to edges the route did not
 //! choose (so bridges settle onto them), a user's mask of the wrong size is a clear error, the
-//! bending energy's gradient is exact, and `sld bench route` plans a route to its goal.
+//! bending energy's gradient is exact, the subject's boundary counts its holes and a thin
+//! line once, and `sld bench route` plans a route to its goal, its estimate of TSP art within
+//! 10 % of the tour on every fixture.
 
 mod support;
 
@@ -59,7 +61,7 @@ fn the_route_visits_every_chosen_fragment_exactly_once() {
         route::salience_bar(&target),
         route::route_goal(
             route::tsp_art_length(&target),
-            route::outline_length(&fragments),
+            route::boundary_length(&target),
             0.6,
         ),
     );
@@ -155,6 +157,33 @@ fn a_thin_bar_is_drawn_as_its_outline() {
             .count();
         assert!(along >= 16, "side y = {side}: {along} of 18 points drawn");
     }
+}
+
+/// The subject's boundary, which sets the length goal of a subject of many holes, counts a
+/// hole's rim beside the outline, and a thin line once along its centre, not round both sides.
+#[test]
+fn the_boundary_counts_holes_and_a_thin_line_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let centre = |x: f64, y: f64| (x - 200.0).hypot(y - 200.0);
+    let boundary = |name: &str, inside: &dyn Fn(f64, f64) -> bool| {
+        let path = png(dir.path(), name, &shape(400, 400, inside));
+        let target = Target::from_file(&path, &SubjectChoice::Auto).unwrap();
+        (route::boundary_length(&target), target.frame.scale)
+    };
+    // A ring 60 px thick: its outline and its hole's rim.
+    let (ring, scale) = boundary("ring.png", &|x, y| (90.0..=150.0).contains(&centre(x, y)));
+    let want = 2.0 * std::f64::consts::PI * (150.0 + 90.0) / scale;
+    assert!(
+        (ring / want - 1.0).abs() < 0.06,
+        "ring {ring:.0} px, want {want:.0}"
+    );
+    // A circle drawn as a line 2 px wide: once round.
+    let (line, scale) = boundary("line.png", &|x, y| (centre(x, y) - 149.0).abs() <= 1.0);
+    let want = 2.0 * std::f64::consts::PI * 149.0 / scale;
+    assert!(
+        (line / want - 1.0).abs() < 0.1,
+        "line {line:.0} px, want {want:.0}"
+    );
 }
 
 #[test]
@@ -323,9 +352,20 @@ fn the_line_is_attracted_to_edges_the_route_did_not_choose() {
     );
 }
 
+/// `sld bench route` on every fixture: the zebra's route planned to its goal, and the
+/// closed-form estimate of TSP art within 10 % of the tour on all of them.
 #[test]
 fn sld_bench_route_times_the_parts_of_a_route_it_plans_to_its_goal() {
-    let text = support::sld_stdout(&["bench", "route", "fixtures/zebra.png"]);
+    let mut images: Vec<String> = std::fs::read_dir("fixtures")
+        .unwrap()
+        .map(|e| e.unwrap().path().to_string_lossy().into_owned())
+        .filter(|p| p.ends_with(".png"))
+        .collect();
+    images.sort();
+    assert!(images.len() >= 22, "{images:?}");
+    let mut args = vec!["bench", "route"];
+    args.extend(images.iter().map(String::as_str));
+    let text = support::sld_stdout(&args);
     let row = text
         .lines()
         .find(|l| l.starts_with("| zebra.png |"))
@@ -341,21 +381,27 @@ fn sld_bench_route_times_the_parts_of_a_route_it_plans_to_its_goal() {
             .collect()
     };
     let (route, estimate, tour) = (pair(cells[5]), pair(cells[7]), pair(cells[8]));
-    // The goal is set by the estimate of TSP art and the outline's length, and the curve
+    // The goal is set by the estimate of TSP art and the subject's boundary, and the curve
     // the route becomes comes within 2 % of it.
     let target = Target::from_file(Path::new("fixtures/zebra.png"), &SubjectChoice::Auto).unwrap();
-    let outline = route::outline_length(&target.fragments());
-    let goal = route::route_goal(estimate[0], outline, GenerateParams::default().detail);
+    let boundary = route::boundary_length(&target);
+    let goal = route::route_goal(estimate[0], boundary, GenerateParams::default().detail);
     assert!((route[1] - goal).abs() <= 1.0, "{row}: goal {goal:.0}");
     assert!(
         (route[0] - goal).abs() <= 0.02 * goal,
         "{row}: goal {goal:.0}"
     );
-    // The estimate stands for the tour the grader runs: within 10 % of it, and its ratio
-    // printed is the two lengths'.
-    let ratio: f64 = cells[9].parse().unwrap();
-    assert!((ratio - estimate[0] / tour[0]).abs() < 0.002, "{row}");
-    assert!((0.9..1.1).contains(&ratio), "{row}");
+    // On every fixture the estimate stands for the tour the grader runs: within 10 % of it,
+    // and its ratio printed is the two lengths'.
+    let rows: Vec<&str> = text.lines().filter(|l| l.contains(".png |")).collect();
+    assert_eq!(rows.len(), images.len(), "{text}");
+    for row in rows {
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        let (estimate, tour) = (pair(cells[7]), pair(cells[8]));
+        let ratio: f64 = cells[9].parse().unwrap();
+        assert!((ratio - estimate[0] / tour[0]).abs() < 0.002, "{row}");
+        assert!((0.9..1.1).contains(&ratio), "{row}");
+    }
     // Every timing a number of milliseconds: the target, trace, estimate, tour, route.
     let times = [cells[2], cells[6], cells[10]];
     assert!(

@@ -643,7 +643,7 @@ fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
             fragments.len(),
             chosen.len(),
             route::drawn_length(&line),
-            route::route_goal(goal, route::outline_length(&fragments), params.detail),
+            route::route_goal(goal, route::boundary_length(&target), params.detail),
         );
     }
     sort_for_median(&mut ratios);

@@ -19,7 +19,7 @@ use crate::generate::canvas::CANVAS;
 use crate::generate::edges::Edge;
 use crate::generate::edges::graph::Fragment;
 use crate::generate::grid::PointGrid;
-use crate::generate::imageops::dilate;
+use crate::generate::imageops::{count, dilate, distance_field, thin};
 use crate::generate::target::Target;
 
 /// Which fragments the drawing keeps at `detail` ∈ [0, 1): every outline fragment, then the
@@ -150,28 +150,67 @@ const PHOTO_MIN_SALIENCE: f64 = 12.0;
 /// sparse line is about half as long as TSP art of the same subject (Kaplan & Bosch: 1,000
 /// stipples spread by darkness `(1 − gray)²`, relaxed by 30 Lloyd steps, one tour), so the goal
 /// is that tour's length ([`tsp_art_estimate`] in a run) times `detail` times [`ROUTE_SHARE`],
-/// and unlimited at 1. A subject whose outline alone is about that long (a daisy's 22
-/// petals, 36 hearts) would be its outline and nothing inside — the flower without its
-/// centre — so the goal is at least the outline (`outline`, px) and [`INTERIOR_SHARE`] ×
-/// `detail` of it more, as the length bar allows 1.25 × the parts' outlines.
-pub fn route_goal(tsp_art: f64, outline: f64, detail: f64) -> f64 {
+/// and unlimited at 1. A subject whose boundary alone is about that long (a daisy's 22
+/// petals, 36 hearts, a hand of many holes, line art, whose boundary is both sides of every
+/// line) would be its outline and nothing inside — the flower without its centre, the hand
+/// without its fingers' holes — so the goal is at least [`BOUNDARY_SHARE`] × `detail` times
+/// the boundary (`boundary`, px: [`boundary_length`], the outline and the holes' rims, as the
+/// length bar counts 1.25 × the parts' outlines). Both terms scale with `detail`, so a lower
+/// detail draws less of a subject of many holes too.
+pub fn route_goal(tsp_art: f64, boundary: f64, detail: f64) -> f64 {
     if detail >= 1.0 {
         return f64::INFINITY;
     }
-    (ROUTE_SHARE * tsp_art * detail).max(outline * (1.0 + INTERIOR_SHARE * detail))
+    detail * (ROUTE_SHARE * tsp_art).max(BOUNDARY_SHARE * boundary)
 }
 
-/// The least share of the outline's length (at detail 1) a route spends inside the subject.
-const INTERIOR_SHARE: f64 = 0.4;
+/// The boundary term's share per unit of detail: at the default 0.5, 1.2 × the boundary,
+/// under the length bar's 1.25 × the parts' outlines; the outline, always drawn, and a fifth
+/// of it more inside.
+const BOUNDARY_SHARE: f64 = 2.4;
 
-/// The summed length (px) of the outline's fragments.
-pub fn outline_length(fragments: &[Fragment]) -> f64 {
-    fragments
-        .iter()
-        .filter(|f| f.kind == Edge::Contour)
-        .map(|f| f.length)
-        .sum()
+/// The length (px) of the subject's boundary on the canvas, its holes' rims included, as a
+/// line would draw it: the edges of its thick parts' pixels to other pixels, each π/4 long (a
+/// staircase's length along a curve, as the grader measures the parts' outlines), and its
+/// thin parts — a line-art stroke, a hairline, under [`THIN_PX`] across — once along their
+/// centre lines, not round both sides. Measured on the pixels, not on the traced fragments:
+/// a hole's rim is traced as a line among the strokes, and where strokes meet it, in pieces.
+/// Counting the holes raised the hand's goal to its fingers' holes (recall 8.1 → 3.7 px) and
+/// the bicycle's to its frame's (8.0 → 3.2 px) (BENCHMARKS.md, eighth run).
+pub fn boundary_length(target: &Target) -> f64 {
+    let n = CANVAS;
+    let own = &target.opaque;
+    let outside: Vec<bool> = own.iter().map(|&o| !o).collect();
+    let depth = distance_field(&outside, n);
+    let core: Vec<bool> = (0..n * n)
+        .map(|i| own[i] && depth.data[i] > THIN_PX / 2.0)
+        .collect();
+    let thick: Vec<bool> = dilate(&core, n, (THIN_PX / 2.0) as u8)
+        .into_iter()
+        .zip(own)
+        .map(|(c, &o)| c && o)
+        .collect();
+    let thin_part: Vec<bool> = (0..n * n).map(|i| own[i] && !thick[i]).collect();
+    let cracks: usize = (0..n * n)
+        .filter(|&i| thick[i])
+        .map(|i| {
+            let (x, y) = (i % n, i / n);
+            [
+                x == 0 || !thick[i - 1],
+                x + 1 == n || !thick[i + 1],
+                y == 0 || !thick[i - n],
+                y + 1 == n || !thick[i + n],
+            ]
+            .into_iter()
+            .filter(|&off| off)
+            .count()
+        })
+        .sum();
+    cracks as f64 * std::f64::consts::FRAC_PI_4 + count(&thin(&thin_part, n)) as f64
 }
+
+/// Parts of the subject thinner than this (canvas px) are lines, drawn once along their centre.
+const THIN_PX: f64 = 4.0;
 
 /// The drawn length ([`drawn_length`], the curve a route becomes) against TSP art's times
 /// `detail`: the optimizer changes that curve's length by only 0–4 %, so the goal is set on
@@ -196,7 +235,7 @@ pub fn choose_and_plan(
     detail: f64,
     ends: RouteEnds,
 ) -> (Vec<usize>, Vec<DVec2>) {
-    let goal = route_goal(tsp_art, outline_length(fragments), detail);
+    let goal = route_goal(tsp_art, boundary_length(target), detail);
     let length_of = |chosen: &[usize]| chosen.iter().map(|&i| fragments[i].length).sum::<f64>();
     let bar = salience_bar(target);
     let mut chosen = select(fragments, detail, bar, (1.0 - BRIDGE_SHARE) * goal);
