@@ -15,16 +15,20 @@ use sld::generate::{self, GenerateParams, Source};
 use sld::grade::Grader;
 use sld::grade::features::Feature;
 
-/// The default drawing of the image at `path`, as grading-frame points.
-fn default_line(path: &Path, grader: &Grader) -> Vec<DVec2> {
+/// The default drawing of the image at `path`, sampled in source px.
+fn default_samples(path: &Path) -> Vec<DVec2> {
     let g = generate::generate(
         &Source::Image(path.to_path_buf()),
         &GenerateParams::default(),
         |_| ControlFlow::Continue(()),
     )
     .unwrap();
-    g.drawing
-        .source_samples(32 * g.drawing.curve.spans() + 1)
+    g.drawing.source_samples(32 * g.drawing.curve.spans() + 1)
+}
+
+/// The default drawing of the image at `path`, as grading-frame points.
+fn default_line(path: &Path, grader: &Grader) -> Vec<DVec2> {
+    default_samples(path)
         .into_iter()
         .map(|p| grader.to_frame(p))
         .collect()
@@ -184,13 +188,7 @@ fn a_wheel_is_drawn_with_its_rim_and_spokes_not_round_its_holes() {
             }
         })
         .collect();
-    let g = generate::generate(
-        &Source::Image(path.clone()),
-        &GenerateParams::default(),
-        |_| ControlFlow::Continue(()),
-    )
-    .unwrap();
-    let source = g.drawing.source_samples(32 * g.drawing.curve.spans() + 1);
+    let source = default_samples(&path);
     let line: Vec<DVec2> = source.iter().map(|&p| grader.to_frame(p)).collect();
     // The rim is drawn as a circle: 80 % of it near the line.
     let rim = &grader.grade_features(&[circle("rim", centre, RIM_RADIUS)], &line)[0];

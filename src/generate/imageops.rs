@@ -28,6 +28,51 @@ pub fn from_gray(image: &GrayImage) -> Vec<bool> {
     image.pixels().map(|p| p.0[0] > 0).collect()
 }
 
+/// The 4-connected neighbours of pixel `i` in a `width` × `height` image.
+pub fn neighbours4(i: usize, width: usize, height: usize) -> impl Iterator<Item = usize> {
+    let (x, y) = (i % width, i / width);
+    [
+        (x > 0).then(|| i - 1),
+        (x + 1 < width).then(|| i + 1),
+        (y > 0).then(|| i - width),
+        (y + 1 < height).then(|| i + width),
+    ]
+    .into_iter()
+    .flatten()
+}
+
+/// `on` with its holes set: every unset region that no 4-connected path of unset pixels
+/// joins to the image border.
+pub fn fill_holes(on: &[bool], width: usize) -> Vec<bool> {
+    let height = on.len() / width.max(1);
+    let mut outside = vec![false; on.len()];
+    let mut stack: Vec<usize> = (0..on.len())
+        .filter(|&i| {
+            let (x, y) = (i % width, i / width);
+            x == 0 || y == 0 || x + 1 == width || y + 1 == height
+        })
+        .collect();
+    while let Some(i) = stack.pop() {
+        if outside[i] || on[i] {
+            continue;
+        }
+        outside[i] = true;
+        stack.extend(neighbours4(i, width, height));
+    }
+    outside.into_iter().map(|o| !o).collect()
+}
+
+/// The length of the boundary of `on` (beyond the image counts as unset): its pixels' edges
+/// to unset pixels, each π/4 long — a staircase's length along the curve it steps round.
+pub fn crack_length(on: &[bool], width: usize) -> f64 {
+    let height = on.len() / width.max(1);
+    let cracks: usize = (0..on.len())
+        .filter(|&i| on[i])
+        .map(|i| 4 - neighbours4(i, width, height).filter(|&j| on[j]).count())
+        .sum();
+    cracks as f64 * std::f64::consts::FRAC_PI_4
+}
+
 /// Dilation by a disc of radius `r` px.
 pub fn dilate(on: &[bool], width: usize, r: u8) -> Vec<bool> {
     from_gray(&imageproc::morphology::dilate(

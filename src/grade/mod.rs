@@ -26,7 +26,7 @@ use serde::Serialize;
 use crate::curve::polyline_length;
 use crate::generate::field::Field;
 use crate::generate::grid::PointGrid;
-use crate::generate::imageops::{canny, components, dilate, distance_field};
+use crate::generate::imageops::{canny, components, crack_length, dilate, distance_field};
 use crate::generate::rng::Rng;
 use crate::generate::route::{stipple, tour};
 use crate::generate::subject;
@@ -464,27 +464,6 @@ fn required_parts(subject: &[bool], width: usize) -> (usize, f64) {
         .filter(|&(_, &n)| n as f64 >= REQUIRED_PART_SHARE * area as f64)
         .map(|(&l, _)| l)
         .collect();
-    let height = labels.len() / width.max(1);
-    let mut edges = 0usize;
-    for y in 0..height {
-        for x in 0..width {
-            let l = labels[y * width + x];
-            if !required.contains(&l) {
-                continue;
-            }
-            let differs = |u: isize, v: isize| {
-                u < 0
-                    || v < 0
-                    || u >= width as isize
-                    || v >= height as isize
-                    || labels[v as usize * width + u as usize] != l
-            };
-            let (x, y) = (x as isize, y as isize);
-            edges += [(x - 1, y), (x + 1, y), (x, y - 1), (x, y + 1)]
-                .into_iter()
-                .filter(|&(u, v)| differs(u, v))
-                .count();
-        }
-    }
-    (required.len(), edges as f64 * std::f64::consts::FRAC_PI_4)
+    let in_required: Vec<bool> = labels.iter().map(|l| required.contains(l)).collect();
+    (required.len(), crack_length(&in_required, width))
 }

@@ -19,12 +19,11 @@
 use std::collections::VecDeque;
 
 use glam::DVec2;
-use image::{GrayImage, Luma};
 
 use super::Edge;
 use super::graph::Fragment;
 use crate::generate::field::Field;
-use crate::generate::imageops::{components, dilate, distance_field};
+use crate::generate::imageops::{count, dilate, distance_field, fill_holes, neighbours4, to_gray};
 
 /// A pixel is flat when no channel's gradient (0–1 per px, at σ = 1 px) exceeds the level;
 /// shapes are found at the first level, then at the second where the first found none. At
@@ -71,7 +70,7 @@ pub fn closed_shapes(
         .iter()
         .map(|c| crate::generate::imageops::sobel(&c.blur(1.0)))
         .collect();
-    let area = mask.iter().filter(|&&m| m).count() as f64;
+    let area = count(mask) as f64;
     let near_outline = dilate(outline, n, 2);
     let mut shapes: Vec<Fragment> = Vec::new();
     let mut covered = vec![false; n * n];
@@ -117,14 +116,7 @@ fn flat_regions(colour: &[Field; 3], flat: &[bool], n: usize) -> Vec<Vec<usize>>
         let mut region = Vec::new();
         while let Some(i) = queue.pop_front() {
             region.push(i);
-            let (x, y) = (i % n, i / n);
-            let near = [
-                (x > 0).then(|| i - 1),
-                (x + 1 < n).then(|| i + 1),
-                (y > 0).then(|| i - n),
-                (y + 1 < n).then(|| i + n),
-            ];
-            for j in near.into_iter().flatten() {
+            for j in neighbours4(i, n, n) {
                 if flat[j] && !seen[j] && joins(i, j) {
                     seen[j] = true;
                     queue.push_back(j);
@@ -161,20 +153,20 @@ fn shape_loop(
     for &i in region {
         own[local(i)] = true;
     }
-    let filled = fill_holes(&own, w, h);
+    let filled = fill_holes(&own, w);
     let grown: Vec<bool> = dilate(&filled, w, 1)
         .into_iter()
         .enumerate()
         .map(|(k, g)| g && mask[global(k)])
         .collect();
-    let rim = outer_contour(&grown, w, h)?;
+    let rim = outer_contour(&grown, w)?;
     let mut points: Vec<DVec2> = rim
         .iter()
         .map(|&k| DVec2::new((k % w + x0) as f64 + 0.5, (k / w + y0) as f64 + 0.5))
         .collect();
     points.push(points[0]);
     let length: f64 = points.windows(2).map(|p| p[0].distance(p[1])).sum();
-    let area = grown.iter().filter(|&&g| g).count() as f64;
+    let area = count(&grown) as f64;
     if 4.0 * std::f64::consts::PI * area / (length * length) < MIN_COMPACTNESS {
         return None;
     }
@@ -207,7 +199,8 @@ fn shape_loop(
 
 /// The largest, over the channels, of the mean difference between the ring [`RING`] px
 /// outside a region's (grown) shape and the region's mean colour: a line-art window's
-/// frame, a thin dark line with paper beyond, counts as the share of the ring it fills, `w` wide; `global` maps the crop's pixels to the canvas.
+/// frame, a thin dark line with paper beyond, counts as the share of the ring it fills.
+/// `shape` is a crop `w` wide, which `global` maps to the canvas.
 fn contrast(
     shape: &[bool],
     region: &[usize],
@@ -232,30 +225,11 @@ fn contrast(
         .fold(0.0, f64::max)
 }
 
-/// `on` (`w` wide) with its holes — unset regions not touching the border — set.
-fn fill_holes(on: &[bool], w: usize, h: usize) -> Vec<bool> {
-    let off: Vec<bool> = on.iter().map(|&v| !v).collect();
-    let (labels, _) = components(&off, w);
-    let border: std::collections::HashSet<u32> = (0..on.len())
-        .filter(|&k| {
-            let (x, y) = (k % w, k / w);
-            x == 0 || y == 0 || x + 1 == w || y + 1 == h
-        })
-        .map(|k| labels[k])
-        .collect();
-    (0..on.len())
-        .map(|k| on[k] || !border.contains(&labels[k]))
-        .collect()
-}
-
-/// The longest outer boundary of `on` (`w` × `h`) as its pixels in order (Suzuki–Abe border
+/// The longest outer boundary of `on` (`w` wide) as its pixels in order (Suzuki–Abe border
 /// following, imageproc's `find_contours`).
-fn outer_contour(on: &[bool], w: usize, h: usize) -> Option<Vec<usize>> {
+fn outer_contour(on: &[bool], w: usize) -> Option<Vec<usize>> {
     use imageproc::contours::{BorderType, find_contours};
-    let img = GrayImage::from_fn(w as u32, h as u32, |x, y| {
-        Luma([u8::from(on[y as usize * w + x as usize])])
-    });
-    find_contours::<i32>(&img)
+    find_contours::<i32>(&to_gray(on, w))
         .into_iter()
         .filter(|c| c.border_type == BorderType::Outer && c.points.len() >= 4)
         .max_by_key(|c| c.points.len())

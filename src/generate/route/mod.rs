@@ -19,7 +19,7 @@ use crate::generate::canvas::CANVAS;
 use crate::generate::edges::Edge;
 use crate::generate::edges::graph::Fragment;
 use crate::generate::grid::PointGrid;
-use crate::generate::imageops::{count, dilate, distance_field, thin};
+use crate::generate::imageops::{count, crack_length, dilate, distance_field, thin};
 use crate::generate::target::Target;
 
 /// Which fragments the drawing keeps at `detail` ∈ [0, 1): every outline fragment, then the
@@ -191,22 +191,7 @@ pub fn boundary_length(target: &Target) -> f64 {
         .map(|(c, &o)| c && o)
         .collect();
     let thin_part: Vec<bool> = (0..n * n).map(|i| own[i] && !thick[i]).collect();
-    let cracks: usize = (0..n * n)
-        .filter(|&i| thick[i])
-        .map(|i| {
-            let (x, y) = (i % n, i / n);
-            [
-                x == 0 || !thick[i - 1],
-                x + 1 == n || !thick[i + 1],
-                y == 0 || !thick[i - n],
-                y + 1 == n || !thick[i + n],
-            ]
-            .into_iter()
-            .filter(|&off| off)
-            .count()
-        })
-        .sum();
-    cracks as f64 * std::f64::consts::FRAC_PI_4 + count(&thin(&thin_part, n)) as f64
+    crack_length(&thick, n) + count(&thin(&thin_part, n)) as f64
 }
 
 /// Parts of the subject thinner than this (canvas px) are lines, drawn once along their centre.

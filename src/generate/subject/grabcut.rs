@@ -11,7 +11,7 @@ use imageproc::distance_transform::Norm;
 
 use super::colour::{colour_distance, luminance, rgb};
 use crate::generate::field::Field;
-use crate::generate::imageops::to_gray;
+use crate::generate::imageops::{neighbours4, to_gray};
 use crate::generate::subject::gmm::Gmm;
 use crate::generate::subject::mincut::GridCut;
 use crate::generate::subject::saliency::SaliencyMap;
@@ -231,14 +231,7 @@ fn grow_into(subject: &[bool], may_join: &[bool], width: usize, height: usize) -
     let mut grown = subject.to_vec();
     let mut stack: Vec<usize> = (0..subject.len()).filter(|&i| subject[i]).collect();
     while let Some(i) = stack.pop() {
-        let (x, y) = (i % width, i / width);
-        let neighbours = [
-            (x > 0).then(|| i - 1),
-            (x + 1 < width).then(|| i + 1),
-            (y > 0).then(|| i - width),
-            (y + 1 < height).then(|| i + width),
-        ];
-        for j in neighbours.into_iter().flatten() {
+        for j in neighbours4(i, width, height) {
             if may_join[j] && !grown[j] {
                 grown[j] = true;
                 stack.push(j);

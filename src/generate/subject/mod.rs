@@ -20,7 +20,7 @@ use glam::DVec2;
 use image::{GrayImage, Luma, RgbaImage};
 use imageproc::contrast::{ThresholdType, threshold};
 
-use crate::generate::imageops::{components, from_gray};
+use crate::generate::imageops::{self, components, from_gray, to_gray};
 use colour::{colour_distance, luminance, rgb};
 
 /// How the subject was separated from its background.
@@ -358,43 +358,8 @@ fn median_colour(pixels: &[[f64; 3]]) -> [f64; 3] {
 
 /// Fills every background region that does not touch the image border.
 pub fn fill_holes(mask: &GrayImage) -> GrayImage {
-    let (w, h) = mask.dimensions();
-    let mut outside = vec![false; (w * h) as usize];
-    let mut stack: Vec<(u32, u32)> = Vec::new();
-    for x in 0..w {
-        stack.push((x, 0));
-        stack.push((x, h - 1));
-    }
-    for y in 0..h {
-        stack.push((0, y));
-        stack.push((w - 1, y));
-    }
-    while let Some((x, y)) = stack.pop() {
-        let i = (y * w + x) as usize;
-        if outside[i] || mask.get_pixel(x, y).0[0] > 0 {
-            continue;
-        }
-        outside[i] = true;
-        if x > 0 {
-            stack.push((x - 1, y));
-        }
-        if x + 1 < w {
-            stack.push((x + 1, y));
-        }
-        if y > 0 {
-            stack.push((x, y - 1));
-        }
-        if y + 1 < h {
-            stack.push((x, y + 1));
-        }
-    }
-    GrayImage::from_fn(w, h, |x, y| {
-        Luma([if outside[(y * w + x) as usize] {
-            0
-        } else {
-            255
-        }])
-    })
+    let w = mask.width() as usize;
+    to_gray(&imageops::fill_holes(&from_gray(mask), w), w)
 }
 
 /// Bounding box of a mask's set pixels, in pixel-edge coordinates (`None` when empty).
