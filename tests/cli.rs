@@ -576,27 +576,47 @@ fn a_drawing_made_for_a_bender_records_it_and_exports_for_it_without_force() {
     assert_eq!(v["made_for"]["profile"], "diy-grbl-bender");
 }
 
-/// Reads a satin PES back with pyembroidery (no underlay, so every stitch is a rail point,
-/// alternating sides) and returns (rail points that step backwards along the line by more
-/// than 0.05 mm, the longest zigzag stitch in mm). The first and last 8 points are the tie-in
-/// and tie-off, which go back and forth by design.
-fn satin_read_back(pes: &Path) -> (usize, f64) {
+/// What a satin PES read back with pyembroidery shows: rail points that step backwards along
+/// the line by more than 0.05 mm, the longest zigzag stitch (mm), and how far (mm) the
+/// underlay strays from the satin's centre line (the midpoints of its zigzags), at worst.
+struct SatinReadBack {
+    back: usize,
+    zigzag_mm: f64,
+    underlay_off_centre_mm: f64,
+    underlay_points: usize,
+}
+
+/// Reads `pes` as exported: the tie-in (5 points), the underlay from the start to the end and
+/// back to the start (none with `--underlay none`), the satin (points alternating rails), the
+/// tie-off. The last 8 points, the tie-off, go back and forth by design.
+fn satin_read_back(pes: &Path) -> SatinReadBack {
     let script = r#"
 import sys, math, pyembroidery
 p = pyembroidery.read(sys.argv[1])
 pts = [(x / 10, y / 10) for x, y, c in p.stitches if (c & 0xFF) == pyembroidery.STITCH]
-mid = [((pts[i][0] + pts[i + 1][0]) / 2, (pts[i][1] + pts[i + 1][1]) / 2) for i in range(len(pts) - 1)]
+start, far, s = pts[0], False, 4
+for i in range(5, len(pts)):
+    d = math.dist(pts[i], start)
+    if d > 2.0:
+        far = True
+    elif far and d < 0.15:
+        s = i
+        break
+under, sat = pts[5:s + 1], pts[s + 1:len(pts) - 8]
+mid = [((sat[i][0] + sat[i + 1][0]) / 2, (sat[i][1] + sat[i + 1][1]) / 2) for i in range(len(sat) - 1)]
 back = 0
 for rail in (0, 1):
-    idx = [i for i in range(rail, len(pts), 2) if 8 <= i < len(pts) - 8]
+    idx = list(range(rail, len(sat), 2))
     for a, b in zip(idx, idx[1:]):
         j, k = max(0, a - 1), min(len(mid) - 1, a + 2)
         t = (mid[k][0] - mid[j][0], mid[k][1] - mid[j][1])
         n = math.hypot(*t) or 1.0
-        step = ((pts[b][0] - pts[a][0]) * t[0] + (pts[b][1] - pts[a][1]) * t[1]) / n
+        step = ((sat[b][0] - sat[a][0]) * t[0] + (sat[b][1] - sat[a][1]) * t[1]) / n
         back += step < -0.05
-zig = max(math.dist(pts[i], pts[i + 1]) for i in range(8, len(pts) - 9))
-print(back, zig)
+zig = max(math.dist(sat[i], sat[i + 1]) for i in range(len(sat) - 1))
+samples = [(a[0] + (b[0] - a[0]) * k / 6, a[1] + (b[1] - a[1]) * k / 6) for a, b in zip(under, under[1:]) for k in range(6)]
+off = max([min(math.dist(q, m) for m in mid) for q in samples], default=0.0)
+print(back, zig, off, len(under))
 "#;
     let o = Command::new("python3")
         .args(["-c", script, pes.to_str().unwrap()])
@@ -604,19 +624,24 @@ print(back, zig)
         .expect("python3 runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout);
-    let mut parts = text.split_whitespace();
-    (
-        parts.next().unwrap().parse().unwrap(),
-        parts.next().unwrap().parse().unwrap(),
-    )
+    let v: Vec<f64> = text
+        .split_whitespace()
+        .map(|w| w.parse().unwrap())
+        .collect();
+    SatinReadBack {
+        back: v[0] as usize,
+        zigzag_mm: v[1],
+        underlay_off_centre_mm: v[2],
+        underlay_points: v[3] as usize,
+    }
 }
 
 #[test]
-fn satin_made_for_the_machine_keeps_its_rails_in_order() {
+fn satin_made_for_the_machine_keeps_its_rails_in_order_over_its_underlay() {
     let dir = tempfile::tempdir().unwrap();
     let pes = dir.path().join("s.pes");
-    let export = |drawing: &Path| {
-        let o = sld(&[
+    let export = |drawing: &Path, underlay: &[&str]| {
+        let mut args = vec![
             "export",
             drawing.to_str().unwrap(),
             "--format",
@@ -627,17 +652,21 @@ fn satin_made_for_the_machine_keeps_its_rails_in_order() {
             "60",
             "--style",
             "satin",
-            "--underlay",
-            "none",
             "-o",
             pes.to_str().unwrap(),
-        ]);
+        ];
+        args.extend(underlay);
+        let o = sld(&args);
         assert!(o.status.success(), "{}", stderr(&o));
         satin_read_back(&pes)
     };
     // Made for nothing in particular, the horse's tight bends fold the inner rail back.
-    let (back, _) = export(Path::new("fixtures/horse.sld.json"));
-    assert!(back > 0, "the check sees the fold");
+    let plain = export(
+        Path::new("fixtures/horse.sld.json"),
+        &["--underlay", "none"],
+    );
+    assert!(plain.back > 0, "the check sees the fold");
+    assert_eq!(plain.underlay_points, 0, "no underlay read");
     for image in ["fixtures/horse.png", "fixtures/dolphin.png"] {
         let d = dir.path().join("d.sld.json");
         let o = sld(&[
@@ -653,12 +682,31 @@ fn satin_made_for_the_machine_keeps_its_rails_in_order() {
             "satin",
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
-        let (back, zigzag) = export(&d);
-        assert_eq!(back, 0, "{image}: inner-rail points step backwards");
-        // 2 mm satin (plus 0.2 mm pull compensation a rail): no spike past 1.5× the width.
+        // As exported by default (a centre-walk underlay) and with none.
+        for underlay in [&[][..], &["--underlay", "none"][..]] {
+            let read = export(&d, underlay);
+            assert_eq!(
+                read.back, 0,
+                "{image} {underlay:?}: inner-rail points step back"
+            );
+            // 2 mm satin (plus 0.2 mm pull compensation a rail): no spike past 1.5× the width.
+            assert!(
+                read.zigzag_mm <= 3.0,
+                "{image} {underlay:?}: a {:.2} mm stitch on the outer rail",
+                read.zigzag_mm
+            );
+            // The underlay runs under the satin, within its half width of the centre.
+            assert!(
+                read.underlay_off_centre_mm <= 1.0,
+                "{image} {underlay:?}: the underlay strays {:.2} mm from the satin's centre",
+                read.underlay_off_centre_mm
+            );
+        }
+        let default = export(&d, &[]);
         assert!(
-            zigzag <= 3.0,
-            "{image}: a {zigzag:.2} mm stitch on the outer rail"
+            default.underlay_points > 20,
+            "{image}: the default export's underlay read as {} points",
+            default.underlay_points
         );
     }
 }

@@ -301,6 +301,72 @@ fn a_hand_made_line_of_the_hearts_passes_the_bars_for_many_parts() {
     assert!(failures(&one_part, &tsp, &[]).contains(&"turning"), "{d:?}");
 }
 
+/// A disc of radius 60 at (150, 120) with a bar 8 px wide hanging 100 px below it (a leg),
+/// black on a transparent 300 × 300 image, and its grader.
+fn disc_with_leg() -> Grader {
+    let image = RgbaImage::from_fn(300, 300, |x, y| {
+        let (x, y) = (x as f64 + 0.5, y as f64 + 0.5);
+        let disc = (x - 150.0).hypot(y - 120.0) < 60.0;
+        let leg = (x - 150.0).abs() < 4.0 && (120.0..280.0).contains(&y);
+        Rgba([0, 0, 0, if disc || leg { 255 } else { 0 }])
+    });
+    let mask = image::GrayImage::from_fn(300, 300, |x, y| {
+        image::Luma([if image.get_pixel(x, y).0[3] > 0 {
+            255
+        } else {
+            0
+        }])
+    });
+    Grader::new(image, &mask).unwrap()
+}
+
+/// Down the leg `offset` source px to its left, round its end and back up its right, the turn
+/// touching the leg's end: what a machine of that smallest radius makes round a part
+/// narrower than twice it.
+fn round_the_leg(g: &Grader, offset: f64) -> Vec<DVec2> {
+    let bottom = 280.0 - offset;
+    let side = |x: f64, k: usize| DVec2::new(x, 180.0 + k as f64 * (bottom - 180.0) / 60.0);
+    let mut line: Vec<DVec2> = (0..=60).map(|k| side(150.0 - offset, k)).collect();
+    line.extend((1..60).map(|k| {
+        let a = std::f64::consts::PI * (1.0 - k as f64 / 60.0);
+        DVec2::new(150.0, bottom) + offset * DVec2::new(a.cos(), a.sin())
+    }));
+    line.extend((0..=60).rev().map(|k| side(150.0 + offset, k)));
+    line.into_iter().map(|p| g.to_frame(p)).collect()
+}
+
+#[test]
+fn a_drawing_made_for_a_machine_is_graded_against_what_it_can_make() {
+    let plain = disc_with_leg();
+    let zoom = plain.to_frame(DVec2::new(1.0, 0.0)).x - plain.to_frame(DVec2::ZERO).x;
+    // A machine whose smallest radius is 10 source px goes round the 8-px leg 9 px from its
+    // centre line, 5 px beside it.
+    let machine = plain.clone().made_for(10.0 * zoom);
+    let line = round_the_leg(&plain, 9.0);
+    let leg = Feature {
+        name: "leg".into(),
+        points: vec![[150.0, 190.0], [150.0, 270.0]],
+    };
+    let (as_drawn, as_made) = (plain.grade(&line), machine.grade(&line));
+    assert!(as_drawn.outside > 0.9, "{as_drawn:?}");
+    assert!(as_made.outside < 0.02, "{as_made:?}");
+    assert!(
+        as_made.precision_px < 0.5 * as_drawn.precision_px,
+        "{as_made:?} against {as_drawn:?}"
+    );
+    // Recall is the subject's, machine or not: the line misses the disc's outline either way.
+    assert!((as_made.recall_px - as_drawn.recall_px).abs() < 1e-9);
+    assert!(!plain.grade_features(std::slice::from_ref(&leg), &line)[0].drawn());
+    assert!(machine.grade_features(std::slice::from_ref(&leg), &line)[0].drawn());
+    // Beyond the machine's reach the line is still outside: 2.5 radii off the leg.
+    let wide = machine.grade(&round_the_leg(&plain, 25.0));
+    assert!(wide.outside > 0.5, "{wide:?}");
+    // A machine that follows any curve (a laser, a pen) grades as the plain grader.
+    let laser = plain.clone().made_for(0.0).grade(&line);
+    assert_eq!(laser.outside, as_drawn.outside);
+    assert_eq!(laser.precision_px, as_drawn.precision_px);
+}
+
 #[test]
 fn images_without_alpha_are_graded_against_the_mask_beside_them() {
     assert_eq!(

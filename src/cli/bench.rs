@@ -519,6 +519,15 @@ fn grade_drawing(
         .into_iter()
         .map(|p| grader.to_frame(p))
         .collect();
+    // Made for a machine: graded against the subject as it can make it (`sld::grade::machine`),
+    // its smallest radius scaled as the export scales the line (its width to the width asked).
+    let grader = match &g.drawing.made_for {
+        Some(m) => {
+            let (lo, hi) = sld::curve::bounds_of(&line);
+            grader.made_for(m.min_radius_mm * (hi.x - lo.x) / m.width_mm)
+        }
+        None => grader,
+    };
     let d = grader.grade(&line);
     let feature_grades = grader.grade_features(&features, &line);
     let failed = failures(&d, &tsp, &feature_grades);

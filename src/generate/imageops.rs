@@ -153,13 +153,15 @@ pub fn count_by_label(
     counts
 }
 
-/// Zhang–Suen thinning of a binary `n × n` image to 1-px centre lines (a blob's skeleton):
-/// two alternating sub-passes peel boundary pixels whose removal keeps the shape connected.
-pub fn thin(on: &[bool], n: usize) -> Vec<bool> {
+/// Zhang–Suen thinning of a binary image `width` wide to 1-px centre lines (a blob's
+/// skeleton): two alternating sub-passes peel boundary pixels whose removal keeps the shape
+/// connected.
+pub fn thin(on: &[bool], width: usize) -> Vec<bool> {
+    let (n, height) = (width, on.len() / width.max(1));
     let mut img = on.to_vec();
     for (i, v) in img.iter_mut().enumerate() {
         let (x, y) = (i % n, i / n);
-        if x == 0 || y == 0 || x == n - 1 || y == n - 1 {
+        if x == 0 || y == 0 || x == n - 1 || y == height - 1 {
             *v = false;
         }
     }
@@ -167,7 +169,7 @@ pub fn thin(on: &[bool], n: usize) -> Vec<bool> {
         let mut changed = false;
         for pass in 0..2 {
             let mut remove = Vec::new();
-            for y in 1..n - 1 {
+            for y in 1..height.saturating_sub(1) {
                 for x in 1..n - 1 {
                     let i = y * n + x;
                     if !img[i] {

@@ -141,7 +141,9 @@ impl Grader {
                 let samples = resample(&self.feature_in_frame(f), 1.0);
                 let near = samples
                     .iter()
-                    .filter(|&&p| distance.sample(p) <= NEAR_PX)
+                    .filter(|&&p| {
+                        distance.sample(p) <= NEAR_PX + self.feature_slack_at(self.pixel(p))
+                    })
                     .count();
                 FeatureGrade {
                     name: f.name.clone(),

@@ -14,6 +14,7 @@
 //! subject, 30 Lloyd steps, one open tour.
 
 pub mod features;
+pub mod machine;
 pub mod quality;
 
 use std::path::{Path, PathBuf};
@@ -152,6 +153,7 @@ pub fn failures(drawing: &Grade, tsp: &Grade, features: &[FeatureGrade]) -> Vec<
 }
 
 /// An image prepared for grading.
+#[derive(Clone)]
 pub struct Grader {
     /// The source image.
     pub image: RgbaImage,
@@ -174,7 +176,12 @@ pub struct Grader {
     parts_outline_px: f64,
     /// Salient edge pixels in the frame.
     pub edges: Vec<bool>,
+    /// Distance to what the line may follow: the salient edges, and for a drawing made for a
+    /// machine the outline of what it can make ([`machine`]).
     edge_distance: Field,
+    /// Made for a machine: where, and by how much (frame px), a key feature may lie farther
+    /// from the line than [`features::NEAR_PX`] ([`Grader::made_for`]).
+    feature_slack: Option<(Vec<bool>, f64)>,
 }
 
 /// Where the grading mask of an image without alpha lives: `masks/NAME.png` beside it.
@@ -281,17 +288,7 @@ impl Grader {
         let canny = canny(&gray, 2.0, 20.0, 50.0);
         let edges: Vec<bool> = (0..width * height)
             .map(|i| {
-                let (x, y) = (i % width, i / width);
-                let outline = subject[i]
-                    && !on_frame[i]
-                    && (x == 0
-                        || y == 0
-                        || x + 1 == width
-                        || y + 1 == height
-                        || !subject[i - 1]
-                        || !subject[i + 1]
-                        || !subject[i - width]
-                        || !subject[i + width]);
+                let outline = !on_frame[i] && on_outline(&subject, i, width, height);
                 outline || (canny[i] && near_subject[i])
             })
             .collect();
@@ -310,6 +307,7 @@ impl Grader {
             parts_outline_px,
             edges,
             edge_distance,
+            feature_slack: None,
         })
     }
 
@@ -437,10 +435,30 @@ impl Grader {
     }
 }
 
+/// Whether pixel `i` of `on` (`width` × `height`) is set and on its outline: beside an unset
+/// pixel or the frame's edge.
+fn on_outline(on: &[bool], i: usize, width: usize, height: usize) -> bool {
+    let (x, y) = (i % width, i / width);
+    on[i]
+        && (x == 0
+            || y == 0
+            || x + 1 == width
+            || y + 1 == height
+            || !on[i - 1]
+            || !on[i + 1]
+            || !on[i - width]
+            || !on[i + width])
+}
+
 /// The pixels of `subject` in parts narrower than [`HAIRLINE_PX`]: what an opening by a disc
 /// of that diameter removes.
 fn hairlines(subject: &[bool], width: usize) -> Vec<bool> {
-    let r = HAIRLINE_PX / 2;
+    narrower_than(subject, width, HAIRLINE_PX / 2)
+}
+
+/// The pixels of `subject` that an opening by a disc of radius `r` removes: parts narrower
+/// than `2 r` and the tips of sharper corners.
+fn narrower_than(subject: &[bool], width: usize, r: u8) -> Vec<bool> {
     let outside: Vec<bool> = subject.iter().map(|&s| !s).collect();
     let eroded: Vec<bool> = dilate(&outside, width, r).iter().map(|&o| !o).collect();
     let opened = dilate(&eroded, width, r);
