@@ -5,11 +5,11 @@
 //! line inside a part narrower than `2 r`: a line that goes round such a part (a leg, a fin, a
 //! spoke's end) must pass up to `r` from its centre line, whatever the generator does. So for
 //! such a drawing the grader takes every part of the subject that an opening by a disc of
-//! radius `r` removes, and adds to the subject a band `r` wide round its centre line (the
-//! reach), and:
+//! radius `r` removes, and adds to the subject everything within `r` of those parts' centre
+//! lines (together, the reach), and:
 //! - *outside* counts the line outside the reach (dilated by [`NEAR_SUBJECT_PX`] as usual);
 //! - *precision* measures to the salient edges or the reach's outline, whichever is nearer;
-//! - a key feature's point in the widened band may lie `r` farther from the line than
+//! - a key feature's point in that band may lie `r` farther from the line than
 //!   [`NEAR_PX`](super::features::NEAR_PX).
 //!
 //! Recall, length, overdraw and turning are measured as for any drawing: the machine's line
