@@ -7,13 +7,23 @@
 
 use std::f64::consts::PI;
 use std::ops::ControlFlow;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use glam::DVec2;
 use image::{Rgba, RgbaImage};
 use sld::generate::{self, GenerateParams, Source};
 use sld::grade::Grader;
 use sld::grade::features::Feature;
+
+/// `image` written as `name` into a fresh temporary folder (the file lives as long as the
+/// folder), and the bench's grader of the file read back.
+fn on_disk(image: &RgbaImage, name: &str) -> (tempfile::TempDir, PathBuf, Grader) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join(name);
+    image.save(&path).unwrap();
+    let grader = Grader::open(&path).unwrap();
+    (dir, path, grader)
+}
 
 /// The default drawing of the image at `path`, sampled in source px.
 fn default_samples(path: &Path) -> Vec<DVec2> {
@@ -80,10 +90,7 @@ const MOUTH_RADIUS: f64 = 80.0;
 
 #[test]
 fn a_face_is_drawn_with_its_eyes_and_mouth() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("face.png");
-    face().save(&path).unwrap();
-    let grader = Grader::open(&path).unwrap();
+    let (_dir, path, grader) = on_disk(&face(), "face.png");
     let mouth = Feature {
         name: "mouth".into(),
         points: (30..=150)
@@ -125,11 +132,8 @@ const DOT_RADIUS: f64 = 15.0;
 
 #[test]
 fn twenty_separate_dots_are_all_visited() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("dots.png");
     let (image, centres) = dots();
-    image.save(&path).unwrap();
-    let grader = Grader::open(&path).unwrap();
+    let (_dir, path, grader) = on_disk(&image, "dots.png");
     let features: Vec<Feature> = centres
         .iter()
         .enumerate()
@@ -171,10 +175,7 @@ const SPOKES: usize = 4;
 
 #[test]
 fn a_wheel_is_drawn_with_its_rim_and_spokes_not_round_its_holes() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("wheel.png");
-    wheel().save(&path).unwrap();
-    let grader = Grader::open(&path).unwrap();
+    let (_dir, path, grader) = on_disk(&wheel(), "wheel.png");
     let centre = DVec2::new(200.0, 200.0);
     let spokes: Vec<Feature> = (0..2 * SPOKES)
         .map(|k| {

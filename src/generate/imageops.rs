@@ -82,6 +82,19 @@ pub fn dilate(on: &[bool], width: usize, r: u8) -> Vec<bool> {
     ))
 }
 
+/// The pixels of `subject` that an opening by a disc of radius `r` removes: parts narrower
+/// than `2 r` and the tips of sharper corners.
+pub fn narrower_than(subject: &[bool], width: usize, r: u8) -> Vec<bool> {
+    let outside: Vec<bool> = subject.iter().map(|&s| !s).collect();
+    let eroded: Vec<bool> = dilate(&outside, width, r).iter().map(|&o| !o).collect();
+    let opened = dilate(&eroded, width, r);
+    subject
+        .iter()
+        .zip(&opened)
+        .map(|(&s, &o)| s && !o)
+        .collect()
+}
+
 /// Exact Euclidean distance from every pixel to the nearest set pixel (a large value when
 /// none is set).
 pub fn distance_field(on: &[bool], width: usize) -> Field {

@@ -15,8 +15,8 @@
 //! Recall, length, overdraw and turning are measured as for any drawing: the machine's line
 //! must still show every edge of the subject, at the same length.
 
-use super::{Grader, NEAR_SUBJECT_PX, narrower_than, on_outline};
-use crate::generate::imageops::{dilate, distance_field, thin};
+use super::{Grader, NEAR_SUBJECT_PX, on_outline};
+use crate::generate::imageops::{dilate, distance_field, narrower_than, thin};
 
 impl Grader {
     /// This grader for a drawing made for a machine whose smallest radius is `radius_px`

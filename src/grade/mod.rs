@@ -27,7 +27,9 @@ use serde::Serialize;
 use crate::curve::polyline_length;
 use crate::generate::field::Field;
 use crate::generate::grid::PointGrid;
-use crate::generate::imageops::{canny, components, crack_length, dilate, distance_field};
+use crate::generate::imageops::{
+    canny, components, crack_length, dilate, distance_field, narrower_than, neighbours4,
+};
 use crate::generate::rng::Rng;
 use crate::generate::route::{stipple, tour};
 use crate::generate::subject;
@@ -436,37 +438,15 @@ impl Grader {
 }
 
 /// Whether pixel `i` of `on` (`width` × `height`) is set and on its outline: beside an unset
-/// pixel or the frame's edge.
+/// pixel or the frame's edge (fewer than four set neighbours).
 fn on_outline(on: &[bool], i: usize, width: usize, height: usize) -> bool {
-    let (x, y) = (i % width, i / width);
-    on[i]
-        && (x == 0
-            || y == 0
-            || x + 1 == width
-            || y + 1 == height
-            || !on[i - 1]
-            || !on[i + 1]
-            || !on[i - width]
-            || !on[i + width])
+    on[i] && neighbours4(i, width, height).filter(|&j| on[j]).count() < 4
 }
 
 /// The pixels of `subject` in parts narrower than [`HAIRLINE_PX`]: what an opening by a disc
 /// of that diameter removes.
 fn hairlines(subject: &[bool], width: usize) -> Vec<bool> {
     narrower_than(subject, width, HAIRLINE_PX / 2)
-}
-
-/// The pixels of `subject` that an opening by a disc of radius `r` removes: parts narrower
-/// than `2 r` and the tips of sharper corners.
-fn narrower_than(subject: &[bool], width: usize, r: u8) -> Vec<bool> {
-    let outside: Vec<bool> = subject.iter().map(|&s| !s).collect();
-    let eroded: Vec<bool> = dilate(&outside, width, r).iter().map(|&o| !o).collect();
-    let opened = dilate(&eroded, width, r);
-    subject
-        .iter()
-        .zip(&opened)
-        .map(|(&s, &o)| s && !o)
-        .collect()
 }
 
 /// The parts of `subject` holding at least [`REQUIRED_PART_SHARE`] of its area, and their

@@ -19,7 +19,7 @@ use crate::generate::canvas::CANVAS;
 use crate::generate::edges::Edge;
 use crate::generate::edges::graph::Fragment;
 use crate::generate::grid::PointGrid;
-use crate::generate::imageops::{count, crack_length, dilate, distance_field, thin};
+use crate::generate::imageops::{count, crack_length, dilate, narrower_than, thin};
 use crate::generate::target::Target;
 
 /// Which fragments the drawing keeps at `detail` ∈ [0, 1): every outline fragment, then the
@@ -180,17 +180,8 @@ const BOUNDARY_SHARE: f64 = 2.4;
 pub fn boundary_length(target: &Target) -> f64 {
     let n = CANVAS;
     let own = &target.opaque;
-    let outside: Vec<bool> = own.iter().map(|&o| !o).collect();
-    let depth = distance_field(&outside, n);
-    let core: Vec<bool> = (0..n * n)
-        .map(|i| own[i] && depth.data[i] > THIN_PX / 2.0)
-        .collect();
-    let thick: Vec<bool> = dilate(&core, n, (THIN_PX / 2.0) as u8)
-        .into_iter()
-        .zip(own)
-        .map(|(c, &o)| c && o)
-        .collect();
-    let thin_part: Vec<bool> = (0..n * n).map(|i| own[i] && !thick[i]).collect();
+    let thin_part = narrower_than(own, n, (THIN_PX / 2.0) as u8);
+    let thick: Vec<bool> = own.iter().zip(&thin_part).map(|(&o, &t)| o && !t).collect();
     crack_length(&thick, n) + count(&thin(&thin_part, n)) as f64
 }
 
