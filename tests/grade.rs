@@ -207,9 +207,16 @@ fn key_features_are_read_from_beside_the_image_and_bad_ones_named() {
     }
 }
 
-/// Every bench image has 2–5 key features, each on the image.
+/// Every bench image has 2–5 key features, each on the image and marked where the image
+/// shows it: at least the share a drawing must cover lies within the drawn distance of the
+/// grading's salient edges, so a line that traced the image's edges would draw it (a top tube
+/// marked in the air above the real one, or a tail down its middle, 10 px from either side,
+/// would fail every drawing however well it followed the image).
 #[test]
 fn every_fixture_has_its_key_features_on_the_image() {
+    use sld::generate::imageops::distance_field;
+    use sld::geom::resample;
+    use sld::grade::features::{DRAWN_SHARE, NEAR_PX};
     let mut images = 0;
     for entry in std::fs::read_dir("fixtures").unwrap() {
         let path = entry.unwrap().path();
@@ -231,6 +238,20 @@ fn every_fixture_has_its_key_features_on_the_image() {
                     f.name
                 );
             }
+        }
+        let grader = Grader::open(&path).unwrap();
+        let to_edge = distance_field(&grader.edges, grader.width);
+        for f in &features {
+            let samples = resample(&grader.feature_in_frame(f), 1.0);
+            let near = samples.iter().filter(|&&p| to_edge.sample(p) <= NEAR_PX);
+            let share = near.count() as f64 / samples.len() as f64;
+            assert!(
+                share >= DRAWN_SHARE,
+                "{}: only {:.0} % of {} lies along the image's edges",
+                path.display(),
+                100.0 * share,
+                f.name
+            );
         }
     }
     assert_eq!(images, 22);

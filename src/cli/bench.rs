@@ -532,10 +532,10 @@ fn grade_drawing(
     let feature_grades = grader.grade_features(&features, &line);
     let failed = failures(&d, &tsp, &feature_grades);
     let pass = failed.is_empty();
-    let missed: Vec<&str> = feature_grades
+    let missed: Vec<String> = feature_grades
         .iter()
         .filter(|f| !f.drawn())
-        .map(|f| f.name.as_str())
+        .map(|f| format!("{} {:.0} %", f.name, 100.0 * f.share))
         .collect();
     let drawn = feature_grades.len() - missed.len();
     let features_cell = if features.is_empty() {
