@@ -228,3 +228,53 @@ fn a_wheel_is_drawn_with_its_rim_and_spokes_not_round_its_holes() {
         source.len()
     );
 }
+
+/// A sign as clip art: a pale plate with a dark border and, on it, short dark strokes of a
+/// letter's size — a T and three bars, each under the 40 px a fragment of the edge map needs
+/// (as the fixture sign's T of "Toilette").
+fn sign() -> RgbaImage {
+    let ink = |x: u32, y: u32| {
+        let t = (92..=114).contains(&x) && (118..=123).contains(&y)
+            || (100..=105).contains(&x) && (118..=138).contains(&y);
+        let bar = STROKE_XS
+            .iter()
+            .any(|&bx| (bx - 3..=bx + 2).contains(&x) && (116..=138).contains(&y));
+        t || bar
+    };
+    RgbaImage::from_fn(400, 300, |x, y| {
+        let plate = (20..380).contains(&x) && (40..260).contains(&y);
+        let border = plate && !((24..376).contains(&x) && (44..256).contains(&y));
+        if !plate {
+            Rgba([0, 0, 0, 0])
+        } else if border || ink(x, y) {
+            INK
+        } else {
+            Rgba([240, 170, 170, 255])
+        }
+    })
+}
+const STROKE_XS: [u32; 3] = [180, 240, 300];
+
+#[test]
+fn a_letter_sized_stroke_of_ink_is_drawn() {
+    let (_dir, path, grader) = on_disk(&sign(), "sign.png");
+    let mut features = vec![Feature {
+        name: "T".into(),
+        points: vec![
+            [92.0, 120.5],
+            [114.0, 120.5],
+            [103.0, 120.5],
+            [103.0, 138.0],
+        ],
+    }];
+    for (k, &x) in STROKE_XS.iter().enumerate() {
+        features.push(Feature {
+            name: format!("bar {k}"),
+            points: vec![[x as f64, 116.0], [x as f64, 138.0]],
+        });
+    }
+    let line = default_line(&path, &grader);
+    for f in grader.grade_features(&features, &line) {
+        assert!(f.drawn(), "{} is {:.0} % drawn", f.name, 100.0 * f.share);
+    }
+}

@@ -38,8 +38,10 @@ pub enum Edge {
 pub struct EdgeSettings {
     /// Canny's σ.
     sigma: f64,
-    /// Interior fragments smaller than this (pixels) are dropped unless they touch the outline.
+    /// Interior fragments smaller than this (pixels) are dropped unless they touch the outline
+    /// or hold a stroke's centre line of `min_stroke` pixels.
     min_fragment: usize,
+    min_stroke: usize,
     /// Strokes found by top-hats, drawn as their centre lines.
     strokes: Strokes,
     /// Interior edges count this far (px) outside the mask.
@@ -70,6 +72,7 @@ impl EdgeSettings {
     pub const DEFAULT: EdgeSettings = EdgeSettings {
         sigma: 2.0,
         min_fragment: 40,
+        min_stroke: MIN_STROKE_PX,
         strokes: Strokes {
             radius: 8,
             low: 0.08,
@@ -86,11 +89,17 @@ impl EdgeSettings {
     /// 40 it runs 1.7 px from them. At 12 / 36 the arc stayed.
     pub const PHOTO: EdgeSettings = EdgeSettings {
         canny: (16.0, 40.0),
+        min_stroke: PHOTO_MIN_STROKE,
         through_holes: false,
         ..EdgeSettings::DEFAULT
     };
 }
 
+/// A stroke's centre line this long (px) or longer is kept, under the fragments'
+/// `min_fragment`: Canny's texture breaks into short pieces, ink does not, and a letter's
+/// stroke (the sign's T, 13 px across the canvas) or a short stripe is a line drawn on purpose.
+const MIN_STROKE_PX: usize = 12;
+const PHOTO_MIN_STROKE: usize = 20;
 /// A stroke's centre line closer than this (px) to the outline is the outline's own ink (a
 /// clip art's dark contour, a thin leg): the outline draws it.
 const STROKE_NEAR_OUTLINE: f64 = 7.0;
@@ -207,6 +216,8 @@ pub fn edge_map(
         })
         .collect();
     let (labels, size) = components(&interior, n);
+    // A stroke's centre line is ink drawn on purpose, kept from a letter's length up.
+    let stroke_length = count_by_label(&labels, |i| lines[i]);
     // A fragment touching the outline is kept however small, and so is a dot's rim.
     let dots: Vec<bool> = (0..n * n).map(|i| dark_dots[i] || light_dots[i]).collect();
     let near_dot = dilate(&dots, n, DOT_RIM_PX);
@@ -226,7 +237,13 @@ pub fn edge_map(
         if contour[i] {
             kinds[i] = Edge::Contour;
             strength[i] = 1.0;
-        } else if l > 0 && (size[&l] >= settings.min_fragment || touches.contains(&l)) {
+        } else if l > 0
+            && (size[&l] >= settings.min_fragment
+                || touches.contains(&l)
+                || stroke_length
+                    .get(&l)
+                    .is_some_and(|&s| s >= settings.min_stroke))
+        {
             if lines[i] {
                 kinds[i] = Edge::Line;
                 strength[i] = depth[i].min(1.0) as f32;
