@@ -41,6 +41,7 @@ pub struct EdgeSettings {
     /// Interior fragments smaller than this (pixels) are dropped unless they touch the outline
     /// or hold a stroke's centre line of `min_stroke` pixels.
     min_fragment: usize,
+    /// The shortest stroke's centre line (pixels) kept under `min_fragment`.
     min_stroke: usize,
     /// Strokes found by top-hats, drawn as their centre lines.
     strokes: Strokes,
