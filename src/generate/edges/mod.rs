@@ -90,7 +90,12 @@ impl EdgeSettings {
     /// 40 it runs 1.7 px from them. At 12 / 36 the arc stayed.
     pub const PHOTO: EdgeSettings = EdgeSettings {
         canny: (16.0, 40.0),
-        min_stroke: PHOTO_MIN_STROKE,
+        // A photo's short dark strokes are creases and shadows more than letters: they are
+        // kept only as long as its other fragments. At 20 px the astronaut's line drew her
+        // left eye (2 → 3 of 4 features, still failing) but the camera man made for the
+        // benders and the SE600 ran beside himself (overdraw 0.03–0.06, from passing); at 12
+        // he lost the camera (BENCHMARKS.md, tenth run).
+        min_stroke: EdgeSettings::DEFAULT.min_fragment,
         through_holes: false,
         ..EdgeSettings::DEFAULT
     };
@@ -100,12 +105,6 @@ impl EdgeSettings {
 /// `min_fragment`: Canny's texture breaks into short pieces, ink does not, and a letter's
 /// stroke (the sign's T, 13 px across the canvas) or a short stripe is a line drawn on purpose.
 const MIN_STROKE_PX: usize = 12;
-/// A photo's dark lines are kept only as long as its other fragments: its short dark strokes
-/// are creases and shadows more than letters. At 20 px the astronaut's line drew her left eye
-/// (2 → 3 of 4 features, still failing) but the camera man made for the benders and the
-/// SE600 ran beside himself (overdraw 0.03–0.06, from passing); at 12 he lost the camera
-/// (BENCHMARKS.md, tenth run).
-const PHOTO_MIN_STROKE: usize = 40;
 /// A stroke's centre line closer than this (px) to the outline is the outline's own ink (a
 /// clip art's dark contour, a thin leg): the outline draws it.
 const STROKE_NEAR_OUTLINE: f64 = 7.0;
