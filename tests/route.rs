@@ -1,10 +1,11 @@
 //! Route initialization and the subject's parts, on images written to disk and decoded: the
 //! route visits every chosen fragment exactly once, a two-part image is drawn in both parts,
 //! a thin bar is drawn as its outline, the line is attracted to edges the route did not
-//! choose (so bridges settle onto them), a user's mask of the wrong size is a clear error, the
-//! bending energy's gradient is exact, the subject's boundary counts its holes and a thin
-//! line once, and `sld bench route` plans a route to its goal, its estimate of TSP art within
-//! 10 % of the tour on every fixture.
+//! choose (so bridges settle onto them), a bridge follows an edge the route leaves undrawn, a
+//! long faint line is chosen before short bright loops of its length, a user's mask of the
+//! wrong size is a clear error, the bending energy's gradient is exact, the subject's
+//! boundary counts its holes and a thin line once, and `sld bench route` plans a route to its
+//! goal, its estimate of TSP art within 10 % of the tour on every fixture.
 
 mod support;
 
@@ -413,4 +414,107 @@ fn sld_bench_route_times_the_parts_of_a_route_it_plans_to_its_goal() {
         "{text}"
     );
     assert!(text.contains("choose and route: median"), "{text}");
+}
+
+/// A hand-made fragment along `points` (canvas px), its pixels where the points are.
+fn fragment(
+    points: Vec<DVec2>,
+    kind: sld::generate::edges::Edge,
+    strength: f64,
+) -> graph::Fragment {
+    let canvas = sld::generate::canvas::CANVAS;
+    let mut pixels: Vec<usize> = points
+        .iter()
+        .map(|p| p.y.floor() as usize * canvas + p.x.floor() as usize)
+        .collect();
+    pixels.dedup();
+    let length = sld::curve::polyline_length(&points);
+    let closed = points.first().unwrap().distance(*points.last().unwrap()) < 1e-9;
+    graph::Fragment {
+        points,
+        pixels,
+        kind,
+        strength,
+        length,
+        closed,
+    }
+}
+
+/// Points every px along the segments through `corners`.
+fn along(corners: &[DVec2]) -> Vec<DVec2> {
+    let mut out = vec![corners[0]];
+    for w in corners.windows(2) {
+        let n = w[0].distance(w[1]).ceil().max(1.0) as usize;
+        out.extend((1..=n).map(|s| w[0].lerp(w[1], s as f64 / n as f64)));
+    }
+    out
+}
+
+/// A circle of `r` px round `c`, every px, closed.
+fn ring(c: DVec2, r: f64) -> Vec<DVec2> {
+    let n = (std::f64::consts::TAU * r).ceil() as usize;
+    let mut out: Vec<DVec2> = (0..n)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            c + r * DVec2::new(a.cos(), a.sin())
+        })
+        .collect();
+    out.push(out[0]);
+    out
+}
+
+#[test]
+fn a_long_faint_line_is_chosen_before_short_bright_loops_of_its_length() {
+    use sld::generate::edges::Edge;
+    let centre = DVec2::new(256.0, 256.0);
+    let mut fragments = vec![fragment(ring(centre, 200.0), Edge::Contour, 1.0)];
+    // A cake's tier: one line across the subject, faint (the icing's pink on pink)…
+    fragments.push(fragment(
+        along(&[DVec2::new(76.0, 256.0), DVec2::new(436.0, 256.0)]),
+        Edge::Line,
+        0.14,
+    ));
+    // …against eight highlights of its icing, small bright loops away from everything.
+    for k in 0..8 {
+        let a = std::f64::consts::PI * (0.15 + 0.7 * (k % 4) as f64 / 3.0);
+        let side = if k < 4 { -1.0 } else { 1.0 };
+        let at = centre + 100.0 * DVec2::new(a.cos(), side * a.sin());
+        fragments.push(fragment(ring(at, 6.0), Edge::Line, 0.5));
+    }
+    let outline = fragments[0].length;
+    let tier = fragments[1].length;
+    let loops: f64 = fragments[2..].iter().map(|f| f.length).sum();
+    assert!(
+        loops < tier,
+        "the loops ({loops:.0} px) fit where the tier ({tier:.0} px) does"
+    );
+    // Room for the tier or the loops, not both.
+    let chosen = route::select(&fragments, 0.5, 15.0, outline + tier + 20.0);
+    assert!(
+        chosen.contains(&1),
+        "the tier is not drawn: chosen {chosen:?}"
+    );
+}
+
+#[test]
+fn a_bridge_follows_an_edge_the_route_leaves_undrawn() {
+    use sld::generate::edges::Edge;
+    let dir = tempfile::tempdir().unwrap();
+    let disc = shape(400, 400, |x, y| (x - 200.0).hypot(y - 200.0) < 190.0);
+    let target =
+        Target::from_file(&png(dir.path(), "disc.png", &disc), &SubjectChoice::Auto).unwrap();
+    let (a, b) = (DVec2::new(180.5, 260.5), DVec2::new(240.5, 260.5));
+    let top = DVec2::new(210.5, 240.5);
+    let fragments = vec![
+        fragment(along(&[DVec2::new(120.5, 260.5), a]), Edge::Line, 0.8),
+        fragment(along(&[b, DVec2::new(300.5, 260.5)]), Edge::Line, 0.8),
+        // An edge arching over the gap, 72 px where the straight way is 60: not chosen.
+        fragment(along(&[a, top, b]), Edge::Line, 0.3),
+    ];
+    let line = route::plan(&target, &fragments, &[0, 1], route::RouteEnds::Free);
+    let d = distance_to(&line, top);
+    assert!(d < 2.0, "the bridge passes {d:.1} px from the arch's top");
+    // And it is still a bridge, not a detour round the subject.
+    let length = sld::curve::polyline_length(&line);
+    assert!(length < 120.0 + 2.0 * 72.0, "route of {length:.0} px");
 }

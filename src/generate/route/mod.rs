@@ -4,8 +4,10 @@
 //! inside the subject. It is a generalized travelling-salesperson problem over fragment ends:
 //! a greedy start, then 2-opt (reversing a run of fragments flips each one) and Or-opt
 //! (moving one fragment, either way round), and each loop's entry re-chosen for its
-//! neighbours. A bridge that would cross the background follows the cheapest path inside
-//! the subject instead (A* on the canvas, from the `pathfinding` crate).
+//! neighbours. A bridge is then drawn as the cheapest path (A* on the canvas, from the
+//! `pathfinding` crate) that stays inside the subject, follows an edge the chosen fragments
+//! leave undrawn where that is little longer than the straight way, and keeps off the line
+//! already drawn.
 //!
 //! A thin part is then drawn down one side and back up the other: both sides belong to the
 //! outline, which is traversed whole.
@@ -23,10 +25,10 @@ use crate::generate::imageops::{count, crack_length, dilate, narrower_than, thin
 use crate::generate::target::Target;
 
 /// Which fragments the drawing keeps at `detail` ∈ [0, 1): every outline fragment, then the
-/// interior ones by what they add per px they cost — their salience times their novelty (how
-/// far, up to [`NOVEL_PX`], their points lie from the line already chosen, so the line spreads
-/// over the subject instead of doubling itself) over their length plus the detour to reach
-/// them — while their total length stays within `budget` (px; see
+/// interior ones by what they add per px they cost — their salience times their
+/// [`structure`] (a long line counts for more per px) times their novelty (how far, up to
+/// [`NOVEL_PX`], their points lie from the line already chosen, so the line spreads over the
+/// subject instead of doubling itself) over their length plus the detour to reach them — while their total length stays within `budget` (px; see
 /// [`choose_and_plan`]). A fragment mostly within [`PARALLEL_PX`] of the chosen line (the inside
 /// of a thick border, the second side of a stroke) is never kept. At 1 every fragment is kept.
 pub fn select(fragments: &[Fragment], detail: f64, bar: f64, budget: f64) -> Vec<usize> {
@@ -72,7 +74,7 @@ pub fn select(fragments: &[Fragment], detail: f64, bar: f64, budget: f64) -> Vec
         } else {
             ends.0.min(ends.1)
         };
-        f.salience() * (sum / n) / (f.length + 2.0 * reach).max(1.0)
+        f.salience() * structure(f) * (sum / n) / (f.length + 2.0 * reach).max(1.0)
     };
     let mut used: f64 = chosen.iter().map(|&i| fragments[i].length).sum();
     // Lazy greedy: a value mostly falls as the line grows (less is new), so a candidate whose
@@ -81,7 +83,10 @@ pub fn select(fragments: &[Fragment], detail: f64, bar: f64, budget: f64) -> Vec
         .filter(|&i| fragments[i].kind != Edge::Contour && fragments[i].salience() >= min_salience)
         .map(|i| {
             (
-                Score(fragments[i].salience() / fragments[i].length.max(1.0)),
+                Score(
+                    fragments[i].salience() * structure(&fragments[i])
+                        / fragments[i].length.max(1.0),
+                ),
                 i,
             )
         })
@@ -107,6 +112,22 @@ pub fn select(fragments: &[Fragment], detail: f64, bar: f64, budget: f64) -> Vec
     chosen.sort_unstable();
     chosen
 }
+
+/// How much more each px of a fragment is worth for its length: a long line is structure
+/// that a viewer follows (the edge of a cake's tier, a limb's side), where the same length in
+/// short pieces is detail. Per px, salience × novelty over the cost leaves length out, so the
+/// cake's tiers (360–425 px at contrast 0.14) lost to its icing's white highlights (40–60 px
+/// loops at 0.5) and were never drawn (recall 8.0 px, just over its bar). Linear above
+/// [`STRUCTURE_PX`], 1 below it.
+fn structure(f: &Fragment) -> f64 {
+    (f.length / STRUCTURE_PX).max(1.0)
+}
+
+/// The length (canvas px) above which a fragment counts as structure ([`structure`]): at
+/// 100 the cake drew its tiers but lost a candle's side; at 60 the zebra's recall went to
+/// 10.3 px; at 200 the cake passes and nothing else changes its verdict (BENCHMARKS.md,
+/// eleventh run).
+const STRUCTURE_PX: f64 = 200.0;
 
 /// A totally ordered salience score for the selection's heap (ties by fragment index).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -388,6 +409,11 @@ struct Planner<'a> {
     boxes: Vec<(DVec2, DVec2)>,
     /// Canvas pixels inside the subject (its own pixels, slightly grown).
     inside: Vec<bool>,
+    /// Canvas pixels of the edges the chosen fragments leave undrawn: a bridge runs along
+    /// them where that costs little more than the straight way ([`OFF_EDGE_COST`]).
+    undrawn: Vec<bool>,
+    /// Canvas pixels beside the chosen fragments, where a bridge would double the line.
+    beside: Vec<bool>,
 }
 
 impl Planner<'_> {
@@ -565,10 +591,13 @@ pub fn plan(
             )
         })
         .collect();
+    let (undrawn, beside) = bridge_ground(fragments, chosen);
     let planner = Planner {
         fragments: frags,
         boxes,
         inside: dilate(&target.opaque, CANVAS, 4),
+        undrawn,
+        beside,
     };
     if planner.fragments.len() <= first_free {
         return Vec::new();
@@ -651,6 +680,28 @@ fn greedy(p: &Planner, pinned: bool) -> Vec<Visit> {
         route.push(visit(e));
     }
     route
+}
+
+/// Where bridges may follow an edge ([`Planner::undrawn`]: the pixels of every fragment not
+/// chosen, away from the chosen ones) and where they would run beside the line
+/// ([`Planner::beside`]: within [`BESIDE_PX`] of a chosen fragment).
+fn bridge_ground(fragments: &[Fragment], chosen: &[usize]) -> (Vec<bool>, Vec<bool>) {
+    let mut drawn = vec![false; CANVAS * CANVAS];
+    let mut other = vec![false; CANVAS * CANVAS];
+    let mut is_chosen = vec![false; fragments.len()];
+    for &i in chosen {
+        is_chosen[i] = true;
+    }
+    for (f, &c) in fragments.iter().zip(&is_chosen) {
+        let on = if c { &mut drawn } else { &mut other };
+        for &px in &f.pixels {
+            on[px] = true;
+        }
+    }
+    let beside = dilate(&drawn, CANVAS, BESIDE_PX);
+    let apart = dilate(&drawn, CANVAS, BESIDE_PX + 1);
+    let undrawn = other.iter().zip(&apart).map(|(&o, &a)| o && !a).collect();
+    (undrawn, beside)
 }
 
 /// 2-opt and Or-opt until neither improves, re-choosing loop entries between rounds.
@@ -764,8 +815,8 @@ fn polyline(p: &Planner, route: &[Visit]) -> Vec<DVec2> {
         if k > 0 {
             let from = p.exit(&route[k - 1]).at;
             let to = p.entry(v).at;
-            if p.outside(from, to) > 0.0 {
-                out.extend(inside_path(p, from, to));
+            if p.outside(from, to) > 0.0 || from.distance(to) >= FOLLOW_MIN_PX {
+                out.extend(bridge_path(p, from, to));
             }
         }
         let pts = p.points(v);
@@ -789,9 +840,23 @@ fn polyline(p: &Planner, route: &[Visit]) -> Vec<DVec2> {
     out
 }
 
-/// The cheapest 8-connected pixel path from `a` to `b` where a step outside the subject costs
-/// `1 + OUTSIDE_PENALTY` times its length, searched within a box around the two points.
-fn inside_path(p: &Planner, a: DVec2, b: DVec2) -> Vec<DVec2> {
+/// Bridges at least this long (px) may follow an undrawn edge.
+const FOLLOW_MIN_PX: f64 = 10.0;
+/// A bridge's step off the undrawn edges costs this much (tenths of a step on them): a way
+/// along an edge is taken while it is under twice the straight one, and draws what it
+/// follows. At 10 (no preference) and 12 the truck ran over its length bar; at 20 it passes
+/// and the car's precision is 0.7 px, as it was with straight bridges (BENCHMARKS.md,
+/// eleventh run).
+const OFF_EDGE_COST: u32 = 20;
+/// A step beside the chosen line (within [`BESIDE_PX`], farther than [`BESIDE_PX`] + 2 from
+/// the bridge's ends) costs this many times more: a bridge along the line is overdraw.
+const BESIDE_COST: u32 = 3;
+const BESIDE_PX: u8 = 2;
+
+/// The cheapest 8-connected pixel path from `a` to `b`: a step costs its length, times
+/// `1 + OUTSIDE_PENALTY` outside the subject, times [`OFF_EDGE_COST`] off the undrawn edges
+/// and [`BESIDE_COST`] beside the chosen line; searched within a box around the two points.
+fn bridge_path(p: &Planner, a: DVec2, b: DVec2) -> Vec<DVec2> {
     let cell = |q: DVec2| {
         (
             (q.x.floor() as i32).clamp(0, CANVAS as i32 - 1),
@@ -802,19 +867,28 @@ fn inside_path(p: &Planner, a: DVec2, b: DVec2) -> Vec<DVec2> {
     let margin = 24 + (a.distance(b) * 0.5) as i32;
     let (x0, x1) = (start.0.min(goal.0) - margin, start.0.max(goal.0) + margin);
     let (y0, y1) = (start.1.min(goal.1) - margin, start.1.max(goal.1) + margin);
-    let inside = |(x, y): (i32, i32)| p.inside[y as usize * CANVAS + x as usize];
-    // Costs in tenths of a pixel keep the search on integers.
+    let index = |(x, y): (i32, i32)| y as usize * CANVAS + x as usize;
+    let near_end = |(x, y): (i32, i32)| {
+        let q = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+        let r = f64::from(BESIDE_PX) + 2.0;
+        q.distance(a) <= r || q.distance(b) <= r
+    };
+    // Costs in hundredths of a pixel keep the search on integers.
     let step = |from: (i32, i32), to: (i32, i32)| {
         let base = if from.0 != to.0 && from.1 != to.1 {
             14
         } else {
             10
         };
-        if inside(to) {
-            base
-        } else {
-            base * (1 + OUTSIDE_PENALTY as u32)
+        let i = index(to);
+        let mut cost = base * if p.undrawn[i] { 10 } else { OFF_EDGE_COST };
+        if !p.inside[i] {
+            cost *= 1 + OUTSIDE_PENALTY as u32;
         }
+        if p.beside[i] && !near_end(to) {
+            cost *= BESIDE_COST;
+        }
+        cost
     };
     let found = pathfinding::prelude::astar(
         &start,
@@ -843,7 +917,7 @@ fn inside_path(p: &Planner, a: DVec2, b: DVec2) -> Vec<DVec2> {
         },
         |&(x, y)| {
             let (dx, dy) = ((x - goal.0).abs(), (y - goal.1).abs());
-            (10 * dx.max(dy) + 4 * dx.min(dy)) as u32
+            (100 * dx.max(dy) + 40 * dx.min(dy)) as u32
         },
         |&q| q == goal,
     );
