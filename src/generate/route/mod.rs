@@ -25,11 +25,11 @@ use crate::generate::imageops::{count, crack_length, dilate, narrower_than, thin
 use crate::generate::target::Target;
 
 /// Which fragments the drawing keeps at `detail` ∈ [0, 1): every outline fragment, then the
-/// interior ones by what they add per px they cost — their salience times their
-/// [`structure`] (a long line counts for more per px) times their novelty (how far, up to
-/// [`NOVEL_PX`], their points lie from the line already chosen, so the line spreads over the
-/// subject instead of doubling itself) over their length plus the detour to reach them — while their total length stays within `budget` (px; see
-/// [`choose_and_plan`]). A fragment mostly within [`PARALLEL_PX`] of the chosen line (the inside
+/// interior ones by what they add per px they cost — their [`worth`] (salience, a long line's
+/// more per px) times their novelty (how far, up to [`NOVEL_PX`], their points lie from the
+/// line already chosen, so the line spreads over the subject instead of doubling itself) over
+/// their length plus the detour to reach them — while their total length stays within
+/// `budget` (px; see [`choose_and_plan`]). A fragment mostly within [`PARALLEL_PX`] of the chosen line (the inside
 /// of a thick border, the second side of a stroke) is never kept. At 1 every fragment is kept.
 pub fn select(fragments: &[Fragment], detail: f64, bar: f64, budget: f64) -> Vec<usize> {
     let detail = detail.clamp(0.0, 1.0);
@@ -74,7 +74,7 @@ pub fn select(fragments: &[Fragment], detail: f64, bar: f64, budget: f64) -> Vec
         } else {
             ends.0.min(ends.1)
         };
-        f.salience() * structure(f) * (sum / n) / (f.length + 2.0 * reach).max(1.0)
+        worth(f) * (sum / n) / (f.length + 2.0 * reach).max(1.0)
     };
     let mut used: f64 = chosen.iter().map(|&i| fragments[i].length).sum();
     // Lazy greedy: a value mostly falls as the line grows (less is new), so a candidate whose
@@ -83,10 +83,7 @@ pub fn select(fragments: &[Fragment], detail: f64, bar: f64, budget: f64) -> Vec
         .filter(|&i| fragments[i].kind != Edge::Contour && fragments[i].salience() >= min_salience)
         .map(|i| {
             (
-                Score(
-                    fragments[i].salience() * structure(&fragments[i])
-                        / fragments[i].length.max(1.0),
-                ),
+                Score(worth(&fragments[i]) / fragments[i].length.max(1.0)),
                 i,
             )
         })
@@ -113,17 +110,18 @@ pub fn select(fragments: &[Fragment], detail: f64, bar: f64, budget: f64) -> Vec
     chosen
 }
 
-/// How much more each px of a fragment is worth for its length: a long line is structure
-/// that a viewer follows (the edge of a cake's tier, a limb's side), where the same length in
-/// short pieces is detail. Per px, salience × novelty over the cost leaves length out, so the
-/// cake's tiers (360–425 px at contrast 0.14) lost to its icing's white highlights (40–60 px
-/// loops at 0.5) and were never drawn (recall 8.0 px, just over its bar). Linear above
-/// [`STRUCTURE_PX`], 1 below it.
-fn structure(f: &Fragment) -> f64 {
-    (f.length / STRUCTURE_PX).max(1.0)
+/// What a fragment is worth to the selection: its salience, each px counting for more the
+/// longer it is — a long line is structure that a viewer follows (the edge of a cake's tier,
+/// a limb's side), where the same length in short pieces is detail. Salience per px leaves
+/// length out, so the cake's tiers (360–425 px at contrast 0.14) lost to its icing's white
+/// highlights (40–60 px loops at 0.5) and were never drawn (recall 8.0 px, just over its
+/// bar). The factor is linear above [`STRUCTURE_PX`], 1 below it. Per px of length it bounds
+/// from above what the fragment adds per px it costs (novelty ≤ 1, the cost ≥ its length).
+fn worth(f: &Fragment) -> f64 {
+    f.salience() * (f.length / STRUCTURE_PX).max(1.0)
 }
 
-/// The length (canvas px) above which a fragment counts as structure ([`structure`]): at
+/// The length (canvas px) above which a fragment counts as structure ([`worth`]): at
 /// 100 the cake drew its tiers but lost a candle's side; at 60 the zebra's recall went to
 /// 10.3 px; at 200 the cake passes and nothing else changes its verdict (BENCHMARKS.md,
 /// eleventh run).
@@ -868,10 +866,10 @@ fn bridge_path(p: &Planner, a: DVec2, b: DVec2) -> Vec<DVec2> {
     let (x0, x1) = (start.0.min(goal.0) - margin, start.0.max(goal.0) + margin);
     let (y0, y1) = (start.1.min(goal.1) - margin, start.1.max(goal.1) + margin);
     let index = |(x, y): (i32, i32)| y as usize * CANVAS + x as usize;
+    let end_room = f64::from(BESIDE_PX) + 2.0;
     let near_end = |(x, y): (i32, i32)| {
         let q = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
-        let r = f64::from(BESIDE_PX) + 2.0;
-        q.distance(a) <= r || q.distance(b) <= r
+        q.distance(a) <= end_room || q.distance(b) <= end_room
     };
     // Costs in hundredths of a pixel keep the search on integers.
     let step = |from: (i32, i32), to: (i32, i32)| {
