@@ -794,3 +794,67 @@ fn varying_width_follows_the_tone_and_exports_an_outline() {
     assert_eq!(svg.matches("<path").count(), 1);
     assert!(svg.contains("fill=\"#000000\""));
 }
+
+/// Made for a bender, a curve comes out longer than its route (each turn-back a loop of the
+/// machine's radius); the generator draws it again to a shorter goal, so it ends near the
+/// length the route aims at, where a single pass ends well over it.
+#[test]
+fn a_drawing_made_for_a_bender_ends_near_its_length_goal() {
+    let path = Path::new("fixtures/cake.png");
+    let target = Target::from_file(path, &SubjectChoice::Auto).unwrap();
+    let goal = generate::route::route_goal(
+        generate::route::tsp_art_estimate(&target),
+        generate::route::boundary_length(&target),
+        generate::DEFAULT_DETAIL,
+    );
+    let mut params = GenerateParams {
+        made_for: Some(sld::drawing::made_for::MadeFor {
+            profile: "diwire".into(),
+            width_mm: 150.0,
+            style: None,
+            min_radius_mm: 7.33,
+        }),
+        ..GenerateParams::default()
+    };
+    params.optimize.steps = 100;
+    let g = generate::generate(&Source::Image(path.into()), &params, |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
+    let length = g.drawing.curve.length();
+    assert!(
+        (length - goal).abs() < 0.06 * goal,
+        "{length:.0} px made for the bender against a goal of {goal:.0}"
+    );
+}
+
+/// The last pass to a machine's limit holds the curve near its old path as a shape, not each
+/// sample to where it started: held sample by sample, the zebra made for the DIY bender at
+/// 100 mm ran beside itself over 4.6 % of its length (the bar is 3 %), held as a shape 0.3 %
+/// (BENCHMARKS.md, twelfth run).
+#[test]
+fn a_drawing_made_for_a_bender_does_not_run_beside_itself() {
+    let path = Path::new("fixtures/zebra.png");
+    let profile = sld::machine::Profile::load("diy-grbl-bender").unwrap();
+    let min_radius_mm = sld::machine::radius::min_radius_mm(
+        &profile,
+        sld::machine::radius::Stitch::Running { stitch_mm: 2.5 },
+        0.5,
+    );
+    let params = GenerateParams {
+        made_for: Some(sld::drawing::made_for::MadeFor {
+            profile: "diy-grbl-bender".into(),
+            width_mm: 100.0,
+            style: None,
+            min_radius_mm,
+        }),
+        ..GenerateParams::default()
+    };
+    let g = generate::generate(&Source::Image(path.into()), &params, |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
+    let grader = sld::grade::Grader::open(path).unwrap();
+    let overdraw = grader.grade(&grader.frame_line(&g.drawing)).overdraw;
+    assert!(overdraw < 0.015, "overdraw {overdraw:.3}");
+}

@@ -302,7 +302,7 @@ fn the_line_is_attracted_to_edges_the_route_did_not_choose() {
         Target::from_file(Path::new("fixtures/zebra.png"), &SubjectChoice::Auto).unwrap();
     let fragments = graph::trace(&target.edges, &target.strength);
     // At detail 0 the route draws the outline and only the strongest stripes.
-    generate::route_curve(&mut target, 0.0, generate::Ends::Free).unwrap();
+    generate::route_curve(&mut target, 0.0, generate::Ends::Free, 1.0).unwrap();
     let unchosen: Vec<&graph::Fragment> = fragments
         .iter()
         .filter(|f| {
@@ -517,4 +517,32 @@ fn a_bridge_follows_an_edge_the_route_leaves_undrawn() {
     // And it is still a bridge, not a detour round the subject.
     let length = sld::curve::polyline_length(&line);
     assert!(length < 120.0 + 2.0 * 72.0, "route of {length:.0} px");
+}
+
+#[test]
+fn a_route_made_for_a_machine_aims_at_its_share_of_the_length_goal() {
+    let target = Target::from_file(Path::new("fixtures/cake.png"), &SubjectChoice::Auto).unwrap();
+    let fragments = target.fragments();
+    let tsp_art = route::tsp_art_estimate(&target);
+    let goal = route::route_goal(tsp_art, route::boundary_length(&target), 0.5);
+    let drawn = |share: f64| {
+        let (_, line) = route::choose_and_plan(
+            &target,
+            &fragments,
+            tsp_art,
+            0.5,
+            route::RouteEnds::Free,
+            share,
+        );
+        route::drawn_length(&line)
+    };
+    let (whole, share) = (drawn(1.0), drawn(0.8));
+    assert!(
+        (whole - goal).abs() < 0.05 * goal,
+        "{whole:.0} px for a goal of {goal:.0}"
+    );
+    assert!(
+        (share - 0.8 * goal).abs() < 0.05 * goal,
+        "{share:.0} px for 0.8 of a goal of {goal:.0}"
+    );
 }

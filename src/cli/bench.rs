@@ -513,12 +513,7 @@ fn grade_drawing(
         ControlFlow::Continue(())
     })?;
     let secs = started.elapsed().as_secs_f64();
-    let line: Vec<DVec2> = g
-        .drawing
-        .source_samples(32 * g.drawing.curve.spans() + 1)
-        .into_iter()
-        .map(|p| grader.to_frame(p))
-        .collect();
+    let line = grader.frame_line(&g.drawing);
     // Made for a machine: graded against the subject as it can make it (`sld::grade::machine`),
     // its smallest radius scaled as the export scales the line (its width to the width asked).
     let grader = match &g.drawing.made_for {
@@ -643,6 +638,7 @@ fn bench_route(images: &[PathBuf]) -> anyhow::Result<()> {
             goal,
             params.detail,
             route::RouteEnds::Free,
+            1.0,
         );
         let route_ms = started.elapsed().as_secs_f64() * 1e3;
         times.push(route_ms);

@@ -319,17 +319,24 @@ fn hex(bytes: &[u8]) -> String {
 pub fn initialize(
     target: &mut Target,
     params: &GenerateParams,
+    length_share: f64,
     rng: &mut Rng,
 ) -> Result<Urbs, GenerateError> {
     match params.init {
         Init::Tour => initial_curve(target, params.points, params.ends, rng),
-        Init::Route => route_curve(target, params.detail, params.ends),
+        Init::Route => route_curve(target, params.detail, params.ends, length_share),
     }
 }
 
 /// The route initialization: fragments chosen by `detail`, one route through them, its
-/// points every [`route::ROUTE_SPACING`] px as control points.
-pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs, GenerateError> {
+/// points every [`route::ROUTE_SPACING`] px as control points, aiming at `length_share` of
+/// the length goal ([`route::choose_and_plan`]).
+pub fn route_curve(
+    target: &mut Target,
+    detail: f64,
+    ends: Ends,
+    length_share: f64,
+) -> Result<Urbs, GenerateError> {
     let fragments = target.fragments();
     let lead = HORIZONTAL_LEAD;
     let route_ends = match ends {
@@ -348,7 +355,14 @@ pub fn route_curve(target: &mut Target, detail: f64, ends: Ends) -> Result<Urbs,
         }
     };
     let tsp_art = route::tsp_art_estimate(target);
-    let (chosen, line) = route::choose_and_plan(target, &fragments, tsp_art, detail, route_ends);
+    let (chosen, line) = route::choose_and_plan(
+        target,
+        &fragments,
+        tsp_art,
+        detail,
+        route_ends,
+        length_share,
+    );
     if chosen.is_empty() {
         return Err(GenerateError::Parameter(
             "no edge fragment to draw at this --detail".into(),
@@ -504,21 +518,22 @@ pub fn build_guidance(
     })
 }
 
-/// Runs the whole pipeline; a `Break` from `events` cancels it.
-pub fn generate(
-    source: &Source,
+/// How much longer (share) than its route a curve made for a machine may come out before it
+/// is drawn again to a shorter goal.
+const MADE_LENGTH_SLACK: f64 = 0.02;
+
+/// The initial curve (a route to `length_share` of its goal), the optimization, the knot
+/// removal and the fit to a machine, on a copy of `target` (the route narrows its edges):
+/// the curve, the initial curve and that target.
+fn draw(
+    target: &Target,
     params: &GenerateParams,
-    mut events: impl FnMut(Event) -> ControlFlow<()>,
-) -> Result<Generated, GenerateError> {
-    if events(Event::Stage(Stage::Target)).is_break() {
-        return Err(GenerateError::Cancelled);
-    }
-    let (mut target, name, sha) = load_target(source, &params.subject)?;
+    length_share: f64,
+    events: &mut impl FnMut(Event) -> ControlFlow<()>,
+) -> Result<(Urbs, Urbs, Target), GenerateError> {
+    let mut target = target.clone();
     let mut rng = Rng::new(params.seed);
-    if events(Event::Stage(Stage::Initialize)).is_break() {
-        return Err(GenerateError::Cancelled);
-    }
-    let mut curve = initialize(&mut target, params, &mut rng)?;
+    let mut curve = initialize(&mut target, params, length_share, &mut rng)?;
     if params.varying_width {
         curve = curve.with_uniform_widths(1.0)?;
     }
@@ -540,6 +555,31 @@ pub fn generate(
         if fitted.is_break() {
             return Err(GenerateError::Cancelled);
         }
+    }
+    Ok((curve, initial, target))
+}
+
+/// Runs the whole pipeline; a `Break` from `events` cancels it.
+pub fn generate(
+    source: &Source,
+    params: &GenerateParams,
+    mut events: impl FnMut(Event) -> ControlFlow<()>,
+) -> Result<Generated, GenerateError> {
+    if events(Event::Stage(Stage::Target)).is_break() {
+        return Err(GenerateError::Cancelled);
+    }
+    let (source_target, name, sha) = load_target(source, &params.subject)?;
+    if events(Event::Stage(Stage::Initialize)).is_break() {
+        return Err(GenerateError::Cancelled);
+    }
+    let (mut curve, mut initial, mut target) = draw(&source_target, params, 1.0, &mut events)?;
+    // Made for a machine, the curve it can make comes out longer than its route (a turn-back
+    // becomes a loop of the machine's radius: a sixth for a cake made for the DIWire at
+    // 150 mm), so it is drawn again to the share of the length goal that ends it at the goal.
+    let grown = curve.length() / initial.length().max(1e-9);
+    let limited = params.optimize_for(&source_target).radius_limit.is_some();
+    if limited && params.init == Init::Route && grown > 1.0 + MADE_LENGTH_SLACK {
+        (curve, initial, target) = draw(&source_target, params, 1.0 / grown, &mut events)?;
     }
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
     if !curve.points().iter().all(|p| p.is_finite())

@@ -154,6 +154,9 @@ pub fn failures(drawing: &Grade, tsp: &Grade, features: &[FeatureGrade]) -> Vec<
     out
 }
 
+/// Samples a span of the graded line.
+pub const SAMPLES_PER_SPAN: usize = 32;
+
 /// An image prepared for grading.
 #[derive(Clone)]
 pub struct Grader {
@@ -316,6 +319,15 @@ impl Grader {
     /// A source-pixel position in the frame.
     pub fn to_frame(&self, source: DVec2) -> DVec2 {
         (source - self.origin) * self.zoom
+    }
+
+    /// `drawing`'s line in the frame as the bench grades it: [`SAMPLES_PER_SPAN`] a span.
+    pub fn frame_line(&self, drawing: &crate::drawing::Drawing) -> Vec<DVec2> {
+        drawing
+            .source_samples(SAMPLES_PER_SPAN * drawing.curve.spans() + 1)
+            .into_iter()
+            .map(|p| self.to_frame(p))
+            .collect()
     }
 
     /// The image in the frame (composited on white), for contact sheets.

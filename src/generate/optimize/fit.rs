@@ -1,13 +1,14 @@
 //! Fitting a curve to a machine's curvature limit while keeping its look: the optimizer run with
-//! only two terms, the limit ([`crate::generate::optimize::RadiusLimit`]) and closeness to the curve as it
-//! was (each sample held to where it started, so the line moves only where it must). `sld fit`
-//! runs it on a finished drawing, and `sld generate --for` as its last stage.
+//! only two terms, the limit ([`crate::generate::optimize::RadiusLimit`]) and closeness to the
+//! curve as it was (held as a shape, near its old path, so the line moves only where it
+//! must). `sld fit` runs it on a finished drawing, and `sld generate --for` as its last stage.
 
 use std::ops::ControlFlow;
 
 use glam::DVec2;
 
 use crate::curve::{SampleBasis, Urbs};
+use crate::generate::grid::PointGrid;
 use crate::generate::optimize::guidance::{Guidance, SampleView, Terms};
 use crate::generate::optimize::{OptimizeParams, RadiusLimit, StepReport, optimize};
 
@@ -28,9 +29,37 @@ const CLOSENESS: f64 = 1.0;
 /// The limit's weight in the fit, where it competes only with closeness.
 pub const FIT_RADIUS_WEIGHT: f64 = 200_000.0;
 
-/// Holds each sample near where it started: `Σ ‖s_i − o_i‖² / m`.
+/// Holds the curve near where it was, as a shape: each sample is drawn to the nearest point
+/// of the curve as it came, and each of those points to the nearest sample (so the curve
+/// neither leaves its old path nor retracts from part of it), `Σ d² / m` both ways; the
+/// samples may slide along it. Held sample by sample to where each started, as before the
+/// twelfth run, drawings made for a bender ran beside themselves far more (the zebra at
+/// 100 mm for the DIY bender over 4.6 % of its length, 0.3 % held as a shape; overdraw failed
+/// 11–13 of 22 fixtures per machine, now 4–8: BENCHMARKS.md). Both ways read every
+/// [`CLOSENESS_STRIDE`]th sample: about one a px.
 struct Closeness {
     original: Vec<DVec2>,
+    grid: PointGrid,
+}
+
+/// The fit samples a span 40 times ([`crate::place::bends::SAMPLES_PER_SPAN`]), about 8 a px
+/// on a route's 5 px spans; the closeness reads one in 8 (read at every sample, the made-for
+/// benches ran 2–3 times as long and passed about as many: BENCHMARKS.md, twelfth run).
+const CLOSENESS_STRIDE: usize = 8;
+
+/// Cell size (px) of the nearest-point grids.
+const CLOSENESS_CELL: f64 = 4.0;
+
+impl Closeness {
+    fn new(positions: &[DVec2]) -> Self {
+        let original: Vec<DVec2> = positions
+            .iter()
+            .step_by(CLOSENESS_STRIDE)
+            .copied()
+            .collect();
+        let grid = PointGrid::new(&original, CLOSENESS_CELL);
+        Closeness { original, grid }
+    }
 }
 
 impl Guidance for Closeness {
@@ -40,12 +69,26 @@ impl Guidance for Closeness {
         grad: &mut [DVec2],
         _grad_widths: Option<&mut [f64]>,
     ) -> Terms {
-        let m = self.original.len().max(1) as f64;
+        let read: Vec<DVec2> = view
+            .positions
+            .iter()
+            .step_by(CLOSENESS_STRIDE)
+            .copied()
+            .collect();
+        let (m, n) = (read.len().max(1) as f64, self.original.len().max(1) as f64);
         let mut total = 0.0;
-        for (i, (s, o)) in view.positions.iter().zip(&self.original).enumerate() {
-            let d = *s - *o;
-            total += d.length_squared() / m;
-            grad[i] += CLOSENESS * 2.0 * d / m;
+        for (i, &s) in read.iter().enumerate() {
+            if let Some((k, d2)) = self.grid.nearest(&self.original, s) {
+                total += d2 / m;
+                grad[i * CLOSENESS_STRIDE] += CLOSENESS * 2.0 * (s - self.original[k]) / m;
+            }
+        }
+        let drawn = PointGrid::new(&read, CLOSENESS_CELL);
+        for &o in &self.original {
+            if let Some((k, d2)) = drawn.nearest(&read, o) {
+                total += d2 / n;
+                grad[k * CLOSENESS_STRIDE] += CLOSENESS * 2.0 * (read[k] - o) / n;
+            }
         }
         vec![("closeness", CLOSENESS * total)]
     }
@@ -95,9 +138,7 @@ fn fit_round(
 ) -> ControlFlow<()> {
     let samples = FIT_SAMPLES.max(crate::place::bends::SAMPLES_PER_SPAN * curve.spans() + 1);
     let basis = SampleBasis::new(curve.len(), samples);
-    let mut keep = Closeness {
-        original: curve.eval_samples(&basis).positions,
-    };
+    let mut keep = Closeness::new(&curve.eval_samples(&basis).positions);
     let params = OptimizeParams {
         steps,
         samples,

@@ -216,7 +216,9 @@ const THIN_PX: f64 = 4.0;
 pub const ROUTE_SHARE: f64 = 0.98;
 
 /// Chooses the fragments ([`select`]) and plans the route through them ([`plan`]) so that the
-/// route's length — fragments and the bridges between them — meets [`route_goal`]. The
+/// route's length — fragments and the bridges between them — meets `length_share` of
+/// [`route_goal`] (1 but for a drawing made for a machine, whose curve comes out longer than
+/// its route: [`crate::generate::generate`]). The
 /// bridges' share is not known before the route is planned (4 % of the route on an outline
 /// with a few details, 30 % on line art of many separate strokes), so the first selection
 /// assumes [`BRIDGE_SHARE`], and each further round re-selects with the bridges the last plan
@@ -229,8 +231,9 @@ pub fn choose_and_plan(
     tsp_art: f64,
     detail: f64,
     ends: RouteEnds,
+    length_share: f64,
 ) -> (Vec<usize>, Vec<DVec2>) {
-    let goal = route_goal(tsp_art, boundary_length(target), detail);
+    let goal = length_share * route_goal(tsp_art, boundary_length(target), detail);
     let length_of = |chosen: &[usize]| chosen.iter().map(|&i| fragments[i].length).sum::<f64>();
     let bar = salience_bar(target);
     let mut chosen = select(fragments, detail, bar, (1.0 - BRIDGE_SHARE) * goal);
