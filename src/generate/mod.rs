@@ -574,7 +574,7 @@ pub fn generate(
     }
     let (mut curve, mut initial, mut target) = draw(&source_target, params, 1.0, &mut events)?;
     // Made for a machine, the curve it can make comes out longer than its route (a turn-back
-    // becomes a loop of the machine's radius: a sixth for a cake made for the DIWire at
+    // becomes a loop of the machine's radius: a quarter for a cake made for the DIWire at
     // 150 mm), so it is drawn again to the share of the length goal that ends it at the goal.
     let grown = curve.length() / initial.length().max(1e-9);
     let limited = params.optimize_for(&source_target).radius_limit.is_some();
