@@ -25,23 +25,20 @@ fn on_disk(image: &RgbaImage, name: &str) -> (tempfile::TempDir, PathBuf, Grader
     (dir, path, grader)
 }
 
-/// The default drawing of the image at `path`, sampled in source px.
-fn default_samples(path: &Path) -> Vec<DVec2> {
-    let g = generate::generate(
+/// The default drawing of the image at `path`.
+fn default_drawing(path: &Path) -> sld::drawing::Drawing {
+    generate::generate(
         &Source::Image(path.to_path_buf()),
         &GenerateParams::default(),
         |_| ControlFlow::Continue(()),
     )
-    .unwrap();
-    g.drawing.source_samples(32 * g.drawing.curve.spans() + 1)
+    .unwrap()
+    .drawing
 }
 
 /// The default drawing of the image at `path`, as grading-frame points.
 fn default_line(path: &Path, grader: &Grader) -> Vec<DVec2> {
-    default_samples(path)
-        .into_iter()
-        .map(|p| grader.to_frame(p))
-        .collect()
+    grader.frame_line(&default_drawing(path))
 }
 
 /// A circle's rim as a feature polyline (source px).
@@ -189,8 +186,9 @@ fn a_wheel_is_drawn_with_its_rim_and_spokes_not_round_its_holes() {
             }
         })
         .collect();
-    let source = default_samples(&path);
-    let line: Vec<DVec2> = source.iter().map(|&p| grader.to_frame(p)).collect();
+    let drawing = default_drawing(&path);
+    let line = grader.frame_line(&drawing);
+    let source = drawing.source_samples(sld::grade::SAMPLES_PER_SPAN * drawing.curve.spans() + 1);
     // The rim is drawn as a circle: 80 % of it near the line.
     let rim = &grader.grade_features(&[circle("rim", centre, RIM_RADIUS)], &line)[0];
     assert!(

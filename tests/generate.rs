@@ -795,6 +795,22 @@ fn varying_width_follows_the_tone_and_exports_an_outline() {
     assert!(svg.contains("fill=\"#000000\""));
 }
 
+/// What `sld generate --for BENDER --width-mm W` records: the bender's smallest radius at the
+/// wire export's 0.5 mm tolerance.
+fn made_for_bender(profile: &str, width_mm: f64) -> sld::drawing::made_for::MadeFor {
+    let loaded = sld::machine::Profile::load(profile).unwrap();
+    sld::drawing::made_for::MadeFor {
+        min_radius_mm: sld::machine::radius::min_radius_mm(
+            &loaded,
+            sld::machine::radius::Stitch::Running { stitch_mm: 2.5 },
+            0.5,
+        ),
+        profile: profile.into(),
+        width_mm,
+        style: None,
+    }
+}
+
 /// Made for a bender, a curve comes out longer than its route (each turn-back a loop of the
 /// machine's radius); the generator draws it again to a shorter goal, so it ends near the
 /// length the route aims at, where a single pass ends well over it.
@@ -808,12 +824,7 @@ fn a_drawing_made_for_a_bender_ends_near_its_length_goal() {
         generate::DEFAULT_DETAIL,
     );
     let mut params = GenerateParams {
-        made_for: Some(sld::drawing::made_for::MadeFor {
-            profile: "diwire".into(),
-            width_mm: 150.0,
-            style: None,
-            min_radius_mm: 7.33,
-        }),
+        made_for: Some(made_for_bender("diwire", 150.0)),
         ..GenerateParams::default()
     };
     params.optimize.steps = 100;
@@ -835,19 +846,8 @@ fn a_drawing_made_for_a_bender_ends_near_its_length_goal() {
 #[test]
 fn a_drawing_made_for_a_bender_does_not_run_beside_itself() {
     let path = Path::new("fixtures/zebra.png");
-    let profile = sld::machine::Profile::load("diy-grbl-bender").unwrap();
-    let min_radius_mm = sld::machine::radius::min_radius_mm(
-        &profile,
-        sld::machine::radius::Stitch::Running { stitch_mm: 2.5 },
-        0.5,
-    );
     let params = GenerateParams {
-        made_for: Some(sld::drawing::made_for::MadeFor {
-            profile: "diy-grbl-bender".into(),
-            width_mm: 100.0,
-            style: None,
-            min_radius_mm,
-        }),
+        made_for: Some(made_for_bender("diy-grbl-bender", 100.0)),
         ..GenerateParams::default()
     };
     let g = generate::generate(&Source::Image(path.into()), &params, |_| {

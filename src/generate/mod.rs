@@ -523,15 +523,14 @@ pub fn build_guidance(
 const MADE_LENGTH_SLACK: f64 = 0.02;
 
 /// The initial curve (a route to `length_share` of its goal), the optimization, the knot
-/// removal and the fit to a machine, on a copy of `target` (the route narrows its edges):
-/// the curve, the initial curve and that target.
+/// removal and the fit to a machine: the curve, the initial curve and the target, its edges
+/// narrowed by the route.
 fn draw(
-    target: &Target,
+    mut target: Target,
     params: &GenerateParams,
     length_share: f64,
     events: &mut impl FnMut(Event) -> ControlFlow<()>,
 ) -> Result<(Urbs, Urbs, Target), GenerateError> {
-    let mut target = target.clone();
     let mut rng = Rng::new(params.seed);
     let mut curve = initialize(&mut target, params, length_share, &mut rng)?;
     if params.varying_width {
@@ -572,14 +571,18 @@ pub fn generate(
     if events(Event::Stage(Stage::Initialize)).is_break() {
         return Err(GenerateError::Cancelled);
     }
-    let (mut curve, mut initial, mut target) = draw(&source_target, params, 1.0, &mut events)?;
     // Made for a machine, the curve it can make comes out longer than its route (a turn-back
     // becomes a loop of the machine's radius: a quarter for a cake made for the DIWire at
-    // 150 mm), so it is drawn again to the share of the length goal that ends it at the goal.
-    let grown = curve.length() / initial.length().max(1e-9);
+    // 150 mm), so it is drawn again to the share of the length goal that ends it at the goal:
+    // the target is kept for that (the route narrows the edges of the one it draws on).
     let limited = params.optimize_for(&source_target).radius_limit.is_some();
-    if limited && params.init == Init::Route && grown > 1.0 + MADE_LENGTH_SLACK {
-        (curve, initial, target) = draw(&source_target, params, 1.0 / grown, &mut events)?;
+    let kept = (limited && params.init == Init::Route).then(|| source_target.clone());
+    let (mut curve, mut initial, mut target) = draw(source_target, params, 1.0, &mut events)?;
+    let grown = curve.length() / initial.length().max(1e-9);
+    if let Some(source_target) = kept
+        && grown > 1.0 + MADE_LENGTH_SLACK
+    {
+        (curve, initial, target) = draw(source_target, params, 1.0 / grown, &mut events)?;
     }
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
     if !curve.points().iter().all(|p| p.is_finite())
