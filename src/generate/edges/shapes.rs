@@ -11,8 +11,9 @@
 //! where it meets its frame is not a bridge to the next — of a drawable size, compact (not a
 //! stripe: strokes are drawn along their centre lines, and a region mostly of a stroke's ink
 //! is left to it), off the outline, and standing out from its surroundings by
-//! [`MIN_CONTRAST`]. Its loop is the region's outer border (holes filled), grown back by the
-//! pixel the flat test takes off an antialiased rim.
+//! [`MIN_CONTRAST`]. Its loop is the region's outer border (holes filled), grown back out
+//! to the rim — where the step to its surroundings is half made ([`grow_to_rim`]) — that the
+//! flat test takes off.
 //!
 //! Photos are left out: their flat patches are few and small, and their shapes not measured.
 
@@ -128,9 +129,9 @@ fn flat_regions(colour: &[Field; 3], flat: &[bool], n: usize) -> Vec<Vec<usize>>
     regions
 }
 
-/// The loop round one region, if it is a shape to draw: its holes filled and grown back by
-/// the pixel its flat test took off the rim, compact, thick enough, off the outline and
-/// standing out from its surroundings; with the loop, the canvas pixels it encloses.
+/// The loop round one region, if it is a shape to draw: its holes filled and grown back out
+/// to the rim its flat test took off, compact, thick enough, off the outline and standing
+/// out from its surroundings; with the loop, the canvas pixels it encloses.
 fn shape_loop(
     region: &[usize],
     colour: &[Field; 3],
@@ -159,6 +160,11 @@ fn shape_loop(
         .enumerate()
         .map(|(k, g)| g && mask[global(k)])
         .collect();
+    let contrast = contrast(&grown, region, colour, w, &global);
+    if contrast < MIN_CONTRAST {
+        return None;
+    }
+    let grown = grow_to_rim(grown, region, colour, mask, contrast, w, &global);
     let rim = outer_contour(&grown, w)?;
     let mut points: Vec<DVec2> = rim
         .iter()
@@ -181,10 +187,6 @@ fn shape_loop(
     if on_outline > MAX_ON_OUTLINE * rim.len() as f64 {
         return None;
     }
-    let contrast = contrast(&grown, region, colour, w, global);
-    if contrast < MIN_CONTRAST {
-        return None;
-    }
     let inside = (0..grown.len()).filter(|&k| grown[k]).map(global).collect();
     let shape = Fragment {
         pixels: rim.iter().map(|&k| global(k)).collect(),
@@ -197,6 +199,54 @@ fn shape_loop(
     Some((shape, inside))
 }
 
+/// `shape` (a crop `w` wide) grown out to its rim: by up to [`RIM_GROWTH`] px into the
+/// subject's pixels whose colour lies within half of `contrast` of the region's own on every
+/// channel — to about where the step to its surroundings is half made, which is where an
+/// edge detector, and a viewer, puts the shape's edge. The flat test alone stops up to 2 px
+/// short of it (its gradient at σ = 1 px), so a line-art window's loop ran 2–3 px inside its
+/// frame's ink, off the edges it stands for (the old car's windows: BENCHMARKS.md,
+/// thirteenth run).
+fn grow_to_rim(
+    mut shape: Vec<bool>,
+    region: &[usize],
+    colour: &[Field; 3],
+    mask: &[bool],
+    contrast: f64,
+    w: usize,
+    global: &impl Fn(usize) -> usize,
+) -> Vec<bool> {
+    let h = shape.len() / w;
+    let own = mean_colour(colour, region);
+    let near_own = |i: usize| {
+        colour
+            .iter()
+            .zip(&own)
+            .all(|(c, o)| (c.data[i] - o).abs() <= 0.5 * contrast)
+    };
+    for _ in 0..RIM_GROWTH {
+        let ring: Vec<usize> = (0..shape.len())
+            .filter(|&k| !shape[k] && neighbours4(k, w, h).any(|j| shape[j]))
+            .filter(|&k| mask[global(k)] && near_own(global(k)))
+            .collect();
+        if ring.is_empty() {
+            break;
+        }
+        for k in ring {
+            shape[k] = true;
+        }
+    }
+    shape
+}
+
+/// The most a shape grows past its flat pixels' rim ([`grow_to_rim`]), px.
+const RIM_GROWTH: usize = 3;
+
+/// The mean colour of the canvas pixels `at`.
+fn mean_colour(colour: &[Field; 3], at: &[usize]) -> [f64; 3] {
+    let n = at.len().max(1) as f64;
+    [0, 1, 2].map(|k| at.iter().map(|&i| colour[k].data[i]).sum::<f64>() / n)
+}
+
 /// The largest, over the channels, of the mean difference between the ring [`RING`] px
 /// outside a region's (grown) shape and the region's mean colour: a line-art window's
 /// frame, a thin dark line with paper beyond, counts as the share of the ring it fills.
@@ -206,7 +256,7 @@ fn contrast(
     region: &[usize],
     colour: &[Field; 3],
     w: usize,
-    global: impl Fn(usize) -> usize,
+    global: &impl Fn(usize) -> usize,
 ) -> f64 {
     let to_shape = distance_field(shape, w);
     let ring: Vec<usize> = (0..shape.len())
@@ -218,8 +268,8 @@ fn contrast(
     }
     colour
         .iter()
-        .map(|c| {
-            let own = region.iter().map(|&i| c.data[i]).sum::<f64>() / region.len() as f64;
+        .zip(mean_colour(colour, region))
+        .map(|(c, own)| {
             ring.iter().map(|&i| (c.data[i] - own).abs()).sum::<f64>() / ring.len() as f64
         })
         .fold(0.0, f64::max)
@@ -293,14 +343,14 @@ mod tests {
         let loop_ = &shapes[0];
         assert!(loop_.closed && loop_.kind == Edge::Line);
         assert_eq!(loop_.points.first(), loop_.points.last());
-        // Every point on the ellipse's rim, within 2.5 px: the loop runs through the centres
-        // of the shape's own rim pixels, which the flat test (σ = 1 px) leaves up to 2 px in
-        // from a sharp step.
+        // Every point on the ellipse's rim, within 1.25 px: the loop runs through the centres
+        // of the shape's own outermost pixels, grown out to the step (the flat test alone,
+        // σ = 1 px, leaves it up to 2.2 px inside).
         for p in &loop_.points {
             let (u, v) = ((p.x - 200.0) / 40.0, (p.y - 200.0) / 22.0);
             let r = u.hypot(v);
             let off = (r - 1.0).abs() * 22.0;
-            assert!(off <= 2.5, "{p} is {off:.1} px off the rim");
+            assert!(off <= 1.25, "{p} is {off:.1} px off the rim");
         }
         // Round the whole ellipse: its length within 10 % of the perimeter (Ramanujan).
         let (a, b) = (40.0f64, 22.0f64);
@@ -313,6 +363,54 @@ mod tests {
             loop_.length
         );
         assert!(loop_.strength > 0.4, "contrast {}", loop_.strength);
+    }
+
+    /// Line art: white paper with a window, a 60 × 40 px rectangle framed by a black line
+    /// 3 px wide whose sides are antialiased over a pixel, inside a subject of paper.
+    #[test]
+    fn a_line_art_windows_loop_runs_along_the_inside_of_its_frame() {
+        let n = CANVAS;
+        // Ink of the frame at a pixel centre: 1 inside the 3-px line, a ramp over a pixel.
+        let (x0, y0, x1, y1) = (200.0, 200.0, 260.0, 240.0);
+        let ink = |x: f64, y: f64| {
+            let inside = (x - x0).min(x1 - x).min(y - y0).min(y1 - y);
+            let outside = (x0 - 3.0 - x)
+                .max(x - x1 - 3.0)
+                .max(y0 - 3.0 - y)
+                .max(y - y1 - 3.0);
+            // Signed distance into the line: the larger of the two sides' depths.
+            let depth = (-inside).min(-outside);
+            (depth + 0.5).clamp(0.0, 1.0)
+        };
+        let mut colour = [0, 1, 2].map(|_| Field::new(n, n));
+        for y in 0..n {
+            for x in 0..n {
+                let v = 1.0 - ink(x as f64 + 0.5, y as f64 + 0.5);
+                for c in &mut colour {
+                    c.data[y * n + x] = v;
+                }
+            }
+        }
+        let mask: Vec<bool> = (0..n * n)
+            .map(|i| (100..412).contains(&(i % n)) && (100..412).contains(&(i / n)))
+            .collect();
+        let outline: Vec<bool> = (0..n * n)
+            .map(|i| mask[i] && [100, 411].iter().any(|&e| i % n == e || i / n == e))
+            .collect();
+        let shapes = closed_shapes(&colour, &mask, &vec![false; n * n], &outline);
+        let window = shapes
+            .iter()
+            .find(|s| s.points.iter().all(|p| (190.0..270.0).contains(&p.x)))
+            .expect("the window is a shape");
+        // Each point within a pixel and a half of the frame's inner side (the ink's half
+        // level lies on it); the flat test alone kept the loop 2–3 px inside.
+        for p in &window.points {
+            let to_frame = (p.x - x0).min(x1 - p.x).min(p.y - y0).min(y1 - p.y);
+            assert!(
+                to_frame.abs() <= 1.5,
+                "{p} is {to_frame:.1} px from the frame"
+            );
+        }
     }
 
     #[test]

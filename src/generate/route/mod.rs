@@ -283,8 +283,10 @@ pub fn drawn_length(line: &[DVec2]) -> f64 {
 const BRIDGE_SHARE: f64 = 0.15;
 /// How near (share of the goal) a route's length must come to it.
 const GOAL_TOLERANCE: f64 = 0.02;
-/// Re-selections after the first plan.
-const REPLAN_ROUNDS: usize = 3;
+/// Re-selections after the first plan: with shapes grown to their rims the zebra's route
+/// came 2.5 % over its goal after three (BENCHMARKS.md, thirteenth run); a fourth brings it
+/// within 1 %.
+const REPLAN_ROUNDS: usize = 4;
 
 /// Length (canvas px) of a TSP-art tour of the subject, with its own fixed seed so that it
 /// does not depend on `--seed`. It stipples the subject grown by [`TSP_ART_GROWTH`] px, as
