@@ -795,20 +795,17 @@ fn varying_width_follows_the_tone_and_exports_an_outline() {
     assert!(svg.contains("fill=\"#000000\""));
 }
 
-/// What `sld generate --for BENDER --width-mm W` records: the bender's smallest radius at the
-/// wire export's 0.5 mm tolerance.
+/// What `sld generate --for BENDER --width-mm W` records.
 fn made_for_bender(profile: &str, width_mm: f64) -> sld::drawing::made_for::MadeFor {
-    let loaded = sld::machine::Profile::load(profile).unwrap();
-    sld::drawing::made_for::MadeFor {
-        min_radius_mm: sld::machine::radius::min_radius_mm(
-            &loaded,
-            sld::machine::radius::Stitch::Running { stitch_mm: 2.5 },
-            0.5,
-        ),
-        profile: profile.into(),
+    use sld::machine::radius::{RUNNING_STITCH_MM, Stitch};
+    sld::drawing::made_for::MadeFor::new(
+        &sld::machine::Profile::load(profile).unwrap(),
         width_mm,
-        style: None,
-    }
+        Stitch::Running {
+            stitch_mm: RUNNING_STITCH_MM,
+        },
+        None,
+    )
 }
 
 /// Made for a bender, a curve comes out longer than its route (each turn-back a loop of the

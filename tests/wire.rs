@@ -359,8 +359,10 @@ fn drawings_fitted_for_a_bender_bend_without_force() {
         let w = profile.wire.clone().unwrap();
         let min_radius = sld::machine::radius::min_radius_mm(
             &profile,
-            sld::machine::radius::Stitch::Running { stitch_mm: 2.5 },
-            0.5,
+            sld::machine::radius::Stitch::Running {
+                stitch_mm: sld::machine::radius::RUNNING_STITCH_MM,
+            },
+            sld::machine::radius::WIRE_TOLERANCE_MM,
         );
         let limit = sld::generate::optimize::RadiusLimit {
             min_radius_mm: min_radius,

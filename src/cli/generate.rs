@@ -14,7 +14,7 @@ use sld::drawing::preview::{self, PreviewOptions};
 use sld::drawing::svg::{self, SvgOptions};
 use sld::generate::subject::{Region, SubjectChoice};
 use sld::generate::{self, Ends, Event, GenerateParams, GuidanceKind, Init, Source, Stage};
-use sld::machine::radius::{Stitch, min_radius_mm};
+use sld::machine::radius::{RUNNING_STITCH_MM, Stitch};
 use sld::machine::{Kind, Profile};
 use sld::place::bends::tightest;
 
@@ -95,20 +95,17 @@ pub fn made_for(
             width_mm: satin_width_mm,
         },
         StitchArg::Running | StitchArg::Bean => Stitch::Running {
-            stitch_mm: EMBROIDERY_STITCH_MM,
+            stitch_mm: RUNNING_STITCH_MM,
         },
     };
     let embroidery = profile.kind == Kind::Embroidery;
-    Ok(MadeFor {
-        min_radius_mm: min_radius_mm(&profile, stitch, super::wire::TOLERANCE_MM),
-        profile: profile.name,
+    Ok(MadeFor::new(
+        &profile,
         width_mm,
-        style: embroidery.then(|| style.name().to_string()),
-    })
+        stitch,
+        embroidery.then(|| style.name().to_string()),
+    ))
 }
-
-/// Running stitch length the limit assumes (`sld export`'s default `--stitch-mm`).
-const EMBROIDERY_STITCH_MM: f64 = 2.5;
 
 /// Prints where the drawing bends tightest at the size it was made for, against the limit.
 pub fn report_tightest(drawing: &Drawing) {

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 use sld::drawing::Drawing;
 use sld::export::wire::{self, BendPlan};
+use sld::machine::radius::WIRE_TOLERANCE_MM;
 use sld::machine::{Kind, Profile, WireSettings};
 
 use super::laser::LaserArgs;
@@ -23,9 +24,6 @@ pub struct WireArgs {
     pub wire_preview: Option<PathBuf>,
 }
 
-/// Default wire tolerance, mm.
-pub const TOLERANCE_MM: f64 = 0.5;
-
 /// The bend plan of `drawing` on a wire profile, sized and toleranced by the shared placement
 /// options (`--tolerance` is 0.5 mm by default for wire).
 pub fn plan(
@@ -40,7 +38,7 @@ pub fn plan(
         .clone()
         .context("the profile has no [wire] table")?;
     let curve = wire::drawing_polyline(drawing, &laser.placement())?;
-    let tolerance = laser.tolerance.unwrap_or(TOLERANCE_MM);
+    let tolerance = laser.tolerance.unwrap_or(WIRE_TOLERANCE_MM);
     let plan = wire::plan(&curve, &settings, tolerance, args.hop, args.force)?;
     if let Some(path) = &args.wire_preview {
         let png = wire::preview_png(&curve, &plan, 1024).context("rendering the wire preview")?;

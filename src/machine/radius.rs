@@ -26,6 +26,14 @@ const SATIN_CLEARANCE_MM: f64 = 1.0;
 /// is room for the quantization of angles. Here because the limit and the export must agree.
 pub const CHORD_SHARE: f64 = 0.6;
 
+/// The wire export's default tolerance, mm (`sld export --format bends`), at which a drawing
+/// made for a bender is limited.
+pub const WIRE_TOLERANCE_MM: f64 = 0.5;
+
+/// The running stitch length a drawing made for an embroidery machine is limited at, mm
+/// (`sld export`'s default `--stitch-mm`).
+pub const RUNNING_STITCH_MM: f64 = 2.5;
+
 /// The smallest radius (mm) `profile` follows: for a wire bender, feeds of its minimum length
 /// must stay within the export's chord tolerance (`tolerance_mm` shared by
 /// [`CHORD_SHARE`]) and turn no more than its pin's largest bend; for

@@ -160,11 +160,12 @@ fn shape_loop(
         .enumerate()
         .map(|(k, g)| g && mask[global(k)])
         .collect();
-    let contrast = contrast(&grown, region, colour, w, &global);
+    let own = mean_colour(colour, region);
+    let contrast = contrast(&grown, own, colour, w, &global);
     if contrast < MIN_CONTRAST {
         return None;
     }
-    let grown = grow_to_rim(grown, region, colour, mask, contrast, w, &global);
+    let grown = grow_to_rim(grown, own, colour, mask, contrast, w, &global);
     let rim = outer_contour(&grown, w)?;
     let mut points: Vec<DVec2> = rim
         .iter()
@@ -200,15 +201,15 @@ fn shape_loop(
 }
 
 /// `shape` (a crop `w` wide) grown out to its rim: by up to [`RIM_GROWTH`] px into the
-/// subject's pixels whose colour lies within half of `contrast` of the region's own on every
-/// channel — to about where the step to its surroundings is half made, which is where an
+/// subject's pixels whose colour lies within half of `contrast` of the region's own (`own`) on
+/// every channel — to about where the step to its surroundings is half made, which is where an
 /// edge detector, and a viewer, puts the shape's edge. The flat test alone stops up to 2 px
 /// short of it (its gradient at σ = 1 px), so a line-art window's loop ran 2–3 px inside its
 /// frame's ink, off the edges it stands for (the old car's windows: BENCHMARKS.md,
 /// thirteenth run).
 fn grow_to_rim(
     mut shape: Vec<bool>,
-    region: &[usize],
+    own: [f64; 3],
     colour: &[Field; 3],
     mask: &[bool],
     contrast: f64,
@@ -216,7 +217,6 @@ fn grow_to_rim(
     global: &impl Fn(usize) -> usize,
 ) -> Vec<bool> {
     let h = shape.len() / w;
-    let own = mean_colour(colour, region);
     let near_own = |i: usize| {
         colour
             .iter()
@@ -248,12 +248,12 @@ fn mean_colour(colour: &[Field; 3], at: &[usize]) -> [f64; 3] {
 }
 
 /// The largest, over the channels, of the mean difference between the ring [`RING`] px
-/// outside a region's (grown) shape and the region's mean colour: a line-art window's
+/// outside a region's (grown) shape and the region's mean colour `own`: a line-art window's
 /// frame, a thin dark line with paper beyond, counts as the share of the ring it fills.
 /// `shape` is a crop `w` wide, which `global` maps to the canvas.
 fn contrast(
     shape: &[bool],
-    region: &[usize],
+    own: [f64; 3],
     colour: &[Field; 3],
     w: usize,
     global: &impl Fn(usize) -> usize,
@@ -268,7 +268,7 @@ fn contrast(
     }
     colour
         .iter()
-        .zip(mean_colour(colour, region))
+        .zip(own)
         .map(|(c, own)| {
             ring.iter().map(|&i| (c.data[i] - own).abs()).sum::<f64>() / ring.len() as f64
         })
