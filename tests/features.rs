@@ -110,6 +110,27 @@ fn a_face_is_drawn_with_its_eyes_and_mouth() {
     }
 }
 
+/// A portrait photo is drawn with its face's features: the astronaut's eyes and mouth, as
+/// hand-marked in `fixtures/features/astronaut.json` and graded against her checked mask.
+/// The face found in her subject makes its fragments weigh more: without it the line passed
+/// by the left eye and the mouth (just under 60 % and 38 % drawn).
+#[test]
+fn a_portraits_eyes_and_mouth_are_drawn() {
+    let path = Path::new("fixtures/astronaut.png");
+    let grader = Grader::open(path).unwrap();
+    let face: Vec<Feature> = sld::grade::features::read_features(path)
+        .unwrap()
+        .unwrap()
+        .into_iter()
+        .filter(|f| f.name.contains("eye") || f.name == "mouth")
+        .collect();
+    assert_eq!(face.len(), 3);
+    let line = default_line(path, &grader);
+    for f in grader.grade_features(&face, &line) {
+        assert!(f.drawn(), "{} is {:.0} % drawn", f.name, 100.0 * f.share);
+    }
+}
+
 /// Twenty dots of equal size in rows, apart on a transparent background: each its own part.
 fn dots() -> (RgbaImage, Vec<DVec2>) {
     let centres: Vec<DVec2> = (0..20)

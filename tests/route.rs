@@ -437,6 +437,7 @@ fn fragment(
         strength,
         length,
         closed,
+        emphasis: 1.0,
     }
 }
 

@@ -4,7 +4,8 @@
 //! The subject comes from [`subject`](crate::generate::subject) (alpha, a flat border's threshold, the
 //! colour model, or the user's mask), keeps every part of at least 2 % of its area, has its
 //! holes filled, and is cropped and scaled to fill 75 % of the canvas. The edges come from
-//! [`edges`](crate::generate::edges).
+//! [`edges`](crate::generate::edges). In a photo, the faces in the subject
+//! ([`faces`](crate::generate::subject::faces)) mark where its features are.
 
 use std::path::{Path, PathBuf};
 
@@ -18,6 +19,7 @@ use crate::generate::edges::shapes::closed_shapes;
 use crate::generate::edges::{Edge, EdgeSettings, distance_to_edges, edge_map};
 use crate::generate::field::Field;
 use crate::generate::imageops::distance_field;
+use crate::generate::subject::faces::{Face, faces};
 use crate::generate::subject::{
     SubjectChoice, SubjectMethod, mask_bounds, parts, sample_channel, sample_luminance,
     sample_mask, subject_mask,
@@ -35,6 +37,9 @@ pub enum TargetError {
     NoSubject { path: PathBuf, reason: String },
     #[error("{0}")]
     Font(String),
+    /// A built-in model that cannot be used.
+    #[error("{0}")]
+    Model(String),
 }
 
 /// Everything the generator needs from the source.
@@ -66,6 +71,44 @@ pub struct Target {
     /// The closed shapes inside the subject as loops ([`closed_shapes`]), fragments the route
     /// may choose beside the edge map's.
     pub shapes: Vec<Fragment>,
+    /// Where a photo's faces have their eyes, nose and mouth (canvas boxes, lower and upper
+    /// corner; [`feature_zone`]): the fragments there weigh [`FACE_EMPHASIS`] times their
+    /// salience.
+    pub faces: Vec<(DVec2, DVec2)>,
+}
+
+/// How many times its salience a fragment in a face's feature zone weighs. A face's eyes and
+/// mouth are short, faint fragments (6–30 px at contrast 0.1–0.5 on the astronaut) that lose
+/// to her hair's texture: at 1 the line passed by her left eye and her mouth; at 2 and 4 it
+/// drew more of the face but ran over the length bar (the eye still under 60 %); at 8 it draws
+/// both eyes, the nose and the mouth within the bar (BENCHMARKS.md, fourteenth run).
+pub const FACE_EMPHASIS: f64 = 8.0;
+
+/// A face smaller than this share of the subject's longer side is not looked for: at the
+/// canvas's scale its eyes would be a few pixels.
+pub const MIN_FACE_SHARE: f64 = 0.125;
+
+/// The part of a detected face's box (source px) that holds its eyes, nose and mouth: the
+/// cascade's box runs from the brows to the chin, so its top fifth is forehead and hair and
+/// its sides' tenths are cheek and ear.
+pub fn feature_zone(face: &Face) -> (DVec2, DVec2) {
+    let size = face.hi - face.lo;
+    (
+        face.lo + DVec2::new(0.1 * size.x, 0.2 * size.y),
+        face.hi - DVec2::new(0.1 * size.x, 0.0),
+    )
+}
+
+/// The faces in a photo whose centre lies in its subject `mask` (source px): a face in the
+/// background (a poster, a stained-glass window's pattern) is not the subject's.
+fn faces_in_subject(image: &RgbaImage, mask: &GrayImage) -> Result<Vec<Face>, TargetError> {
+    let (lo, hi) = mask_bounds(mask).expect("the subject is not empty");
+    let min_side = MIN_FACE_SHARE * (hi - lo).max_element();
+    let found = faces(image, min_side).map_err(TargetError::Model)?;
+    Ok(found
+        .into_iter()
+        .filter(|f| sample_mask(mask, 0.5 * (f.lo + f.hi)) >= 0.5)
+        .collect())
 }
 
 /// The largest image sld draws from, pixels: 40 megapixels (a 16-bit RGBA image of that size
@@ -139,10 +182,22 @@ impl Target {
                 "the subject would cover under 0.2 % of the image",
             ));
         }
-        let target = Self::from_mask(image, &mask, &own, method, photo);
+        let faces = if photo {
+            faces_in_subject(image, &mask)?
+        } else {
+            Vec::new()
+        };
+        let mut target = Self::from_mask(image, &mask, &own, method, photo);
         if target.edges.iter().all(|&e| e == Edge::None) {
             return Err(no_subject("the subject has no edges to draw"));
         }
+        target.faces = faces
+            .iter()
+            .map(|f| {
+                let (lo, hi) = feature_zone(f);
+                (target.frame.to_canvas(lo), target.frame.to_canvas(hi))
+            })
+            .collect();
         Ok(target)
     }
 
@@ -233,6 +288,7 @@ impl Target {
             any_edge_distance,
             edge_distance,
             shapes,
+            faces: Vec::new(),
         }
     }
 
@@ -262,10 +318,25 @@ impl Target {
     }
 
     /// What a route may draw: the edge map traced into fragments ([`trace`]) and the closed
-    /// shapes' loops.
+    /// shapes' loops; one with at least half its points in a face's feature zone weighs
+    /// [`FACE_EMPHASIS`] times its salience.
     pub fn fragments(&self) -> Vec<Fragment> {
         let mut fragments = trace(&self.edges, &self.strength);
         fragments.extend(self.shapes.iter().cloned());
+        for f in &mut fragments {
+            let inside = f
+                .points
+                .iter()
+                .filter(|p| {
+                    self.faces
+                        .iter()
+                        .any(|(lo, hi)| p.cmpge(*lo).all() && p.cmple(*hi).all())
+                })
+                .count();
+            if 2 * inside >= f.points.len() {
+                f.emphasis = FACE_EMPHASIS;
+            }
+        }
         fragments
     }
 

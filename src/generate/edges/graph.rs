@@ -23,12 +23,16 @@ pub struct Fragment {
     pub length: f64,
     /// Its ends meet: a route may enter it anywhere and leave where it entered.
     pub closed: bool,
+    /// How many times its salience a drawer wants it for what it shows: 1, or more for a
+    /// face's features ([`Target::fragments`](crate::generate::target::Target::fragments)).
+    pub emphasis: f64,
 }
 
 impl Fragment {
-    /// How much a drawer wants this fragment: length × contrast × the weight of its kind.
+    /// How much a drawer wants this fragment: length × contrast × the weight of its kind ×
+    /// its emphasis.
     pub fn salience(&self) -> f64 {
-        self.length * self.strength.max(0.05) * kind_weight(self.kind)
+        self.length * self.strength.max(0.05) * kind_weight(self.kind) * self.emphasis
     }
 }
 
@@ -178,6 +182,7 @@ pub fn trace(edges: &[Edge], strength: &[f32]) -> Vec<Fragment> {
                 kind,
                 length,
                 closed,
+                emphasis: 1.0,
             })
         })
         .collect()

@@ -196,6 +196,7 @@ fn shape_loop(
         strength: contrast.min(1.0),
         length,
         closed: true,
+        emphasis: 1.0,
     };
     Some((shape, inside))
 }

@@ -579,6 +579,7 @@ pub fn plan(
                 strength: 1.0,
                 length: 0.0,
                 closed: false,
+                emphasis: 1.0,
             })
             .collect(),
     };

@@ -9,6 +9,7 @@
 //! is then the salient object inside the box, in clip art what the method finds inside it.
 
 pub mod colour;
+pub mod faces;
 pub mod gmm;
 pub mod grabcut;
 pub mod mincut;
