@@ -49,6 +49,24 @@ fn a_photos_subject_is_its_salient_object() {
     }
 }
 
+/// The mirror image's subject is the same subject: the astronaut's, helmet and all, within IoU
+/// 0.85 of her checked mask mirrored. The model is not mirror-symmetric, and on her mirror
+/// image its one pass left the helmet out (IoU 0.69) until a map that sure (decisiveness
+/// 0.916) counted as unsure and took a second, mirrored pass.
+#[test]
+fn a_mirror_images_subject_is_the_same_subject() {
+    let (image, truth) = grading_subject(Path::new("fixtures/astronaut.png")).unwrap();
+    let image = image::imageops::flip_horizontal(&image);
+    let truth = image::imageops::flip_horizontal(&truth);
+    let (mask, method, _) = subject_mask(&image, &SubjectChoice::Auto).unwrap();
+    assert_eq!(method, SubjectMethod::Saliency);
+    let iou = mask_iou(&mask, &truth);
+    assert!(
+        iou >= 0.85,
+        "the mirrored astronaut: IoU {iou:.3} with her mirrored mask"
+    );
+}
+
 /// A box around one of the two parrots: the subject is that parrot, nothing outside the box.
 #[test]
 fn a_subject_box_picks_the_object_inside_it() {

@@ -12,10 +12,11 @@
 //!
 //! One pass of the model takes about 1.2 s on two cores, so a second is spent only when the
 //! first is unsure (see [`saliency`]): measured on the seven fixture photos in four variants
-//! each (BENCHMARKS.md), the map's decisiveness — the mean of |2s − 1| — is 0.92–0.99 where the
-//! model found its subject, and 0.70–0.89 where it hesitated between parts (the parrots and
-//! the flowers of their window) or saw only a detail of a subject that fills the frame (the
-//! cat's eye in a close crop).
+//! each (BENCHMARKS.md), the map's decisiveness — the mean of |2s − 1| — is 0.94–0.99 where the
+//! model found its subject, 0.91–0.92 where it left a part out (the astronaut's helmet in
+//! her mirror image) or half-saw the background (the eagle's A-frame), and 0.70–0.89 where it
+//! hesitated between parts (the parrots and the flowers of their window) or saw only a detail
+//! of a subject that fills the frame (the cat's eye in a close crop).
 
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
@@ -37,8 +38,11 @@ const STD: [f32; 3] = [0.229, 0.224, 0.225];
 /// The environment variable that names another model file.
 pub const MODEL_VARIABLE: &str = "SLD_SALIENCY_MODEL";
 
-/// Below this decisiveness the map of one pass is averaged with the mirror image's.
-const UNSURE: f32 = 0.9;
+/// Below this decisiveness the map of one pass is averaged with the mirror image's. At 0.9
+/// the astronaut's mirror image (0.916) kept one pass, which left her helmet out (IoU 0.69,
+/// her line's recall 17.7 px); at 0.93 its two passes find it (0.89), and the eagle's two
+/// variants at 0.92 take a second pass too (BENCHMARKS.md, fourteenth run).
+const UNSURE: f32 = 0.93;
 /// Below this, the model saw no object at all: it is shown the image inside a margin.
 const LOST: f32 = 0.75;
 /// The margin, a share of each side, filled by repeating the image's edge.
@@ -179,7 +183,7 @@ fn with_margin(image: &RgbaImage) -> Result<SaliencyMap, String> {
 }
 
 /// How much each pixel of `image` belongs to its salient subject (0–1), at the image's size.
-/// One pass when the model is sure (decisiveness ≥ 0.9); when it is unsure, the mean of that
+/// One pass when the model is sure (decisiveness ≥ 0.93); when it is unsure, the mean of that
 /// map and the mirror image's (the model is not mirror-symmetric, and its two guesses at a
 /// scene of several candidates differ: the parrots' crop 0.47 → 0.90 IoU); when it saw no
 /// object at all (< 0.75), the image inside a margin, if that map is surer and does not
