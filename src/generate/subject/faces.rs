@@ -68,15 +68,19 @@ struct Weak {
 }
 
 impl Cascade {
-    /// Refuses a cascade whose trees name features, nodes or leaves it does not have, so the
-    /// evaluation can index without checks.
+    /// Refuses a cascade whose trees name features, nodes or leaves it does not have, or
+    /// lead back to a node already passed, so the evaluation can index without checks and
+    /// every walk down a tree ends.
     fn check(&self) -> Result<(), String> {
         for (s, stage) in self.stages.iter().enumerate() {
             for weak in &stage.weak {
-                for &(left, right, feature, _) in &weak.nodes {
+                if weak.nodes.is_empty() {
+                    return Err(format!("stage {s}: a tree without nodes"));
+                }
+                for (k, &(left, right, feature, _)) in weak.nodes.iter().enumerate() {
                     let child_ok = |c: i32| {
                         if c > 0 {
-                            (c as usize) < weak.nodes.len()
+                            (c as usize) > k && (c as usize) < weak.nodes.len()
                         } else {
                             ((-c) as usize) < weak.leaves.len()
                         }
@@ -452,6 +456,28 @@ mod tests {
         let c = cascade(View::Frontal).expect("the cascade parses");
         assert_eq!((c.width, c.height), (20, 20));
         assert_eq!(c.stages.len(), 20);
+    }
+
+    #[test]
+    fn a_cascade_naming_what_it_lacks_or_looping_is_refused() {
+        let with_nodes = |nodes: &str| {
+            format!(
+                r#"{{"width":20,"height":20,"features":[[[0,0,4,4,-1],[0,0,2,4,2]]],
+                "stages":[{{"threshold":0.5,"weak":[{{"nodes":{nodes},"leaves":[0.1,0.9]}}]}}]}}"#
+            )
+        };
+        let parse = |text: String| serde_json::from_str::<Cascade>(&text).unwrap().check();
+        assert!(parse(with_nodes("[[0,-1,0,0.01]]")).is_ok());
+        for bad in [
+            "[]",
+            "[[0,-2,0,0.01]]",
+            "[[0,-1,1,0.01]]",
+            "[[1,-1,0,0.01],[1,-1,0,0.02]]",
+        ] {
+            assert!(parse(with_nodes(bad)).is_err(), "{bad}");
+        }
+        let outside = with_nodes("[[0,-1,0,0.01]]").replace("[0,0,4,4,-1]", "[18,0,4,4,-1]");
+        assert!(parse(outside).is_err());
     }
 
     #[test]
