@@ -99,8 +99,8 @@ fn a_face_in_the_subject_weighs_its_features_and_nothing_else() {
     let path = Path::new("fixtures/astronaut.png");
     let t = Target::from_file(path, &SubjectChoice::Auto).unwrap();
     assert_eq!(t.faces.len(), 1, "{:?}", t.faces);
-    let (lo, hi) = t.faces[0];
-    let inside = |p: DVec2| p.cmpge(lo).all() && p.cmple(hi).all();
+    let zone = t.faces[0];
+    let inside = |p: DVec2| zone.contains(p);
     for feature in read_features(path).unwrap().unwrap() {
         if feature.name == "neck ring" {
             continue;
@@ -109,7 +109,7 @@ fn a_face_in_the_subject_weighs_its_features_and_nothing_else() {
             let c = t.frame.to_canvas(DVec2::from_array(*p));
             assert!(
                 inside(c),
-                "{} at {c} outside the zone {lo}–{hi}",
+                "{} at {c} outside the zone {zone:?}",
                 feature.name
             );
         }

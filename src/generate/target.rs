@@ -71,10 +71,9 @@ pub struct Target {
     /// The closed shapes inside the subject as loops ([`closed_shapes`]), fragments the route
     /// may choose beside the edge map's.
     pub shapes: Vec<Fragment>,
-    /// Where a photo's faces have their eyes, nose and mouth (canvas boxes, lower and upper
-    /// corner; [`feature_zone`]): the fragments there weigh [`FACE_EMPHASIS`] times their
-    /// salience.
-    pub faces: Vec<(DVec2, DVec2)>,
+    /// Where a photo's faces have their eyes, nose and mouth (canvas boxes;
+    /// [`feature_zone`]): the fragments there weigh [`FACE_EMPHASIS`] times their salience.
+    pub faces: Vec<Face>,
 }
 
 /// How many times its salience a fragment in a face's feature zone weighs. A face's eyes and
@@ -91,12 +90,12 @@ pub const MIN_FACE_SHARE: f64 = 0.125;
 /// The part of a detected face's box (source px) that holds its eyes, nose and mouth: the
 /// cascade's box runs from the brows to the chin, so its top fifth is forehead and hair and
 /// its sides' tenths are cheek and ear.
-pub fn feature_zone(face: &Face) -> (DVec2, DVec2) {
+pub fn feature_zone(face: &Face) -> Face {
     let size = face.hi - face.lo;
-    (
-        face.lo + DVec2::new(0.1 * size.x, 0.2 * size.y),
-        face.hi - DVec2::new(0.1 * size.x, 0.0),
-    )
+    Face {
+        lo: face.lo + DVec2::new(0.1 * size.x, 0.2 * size.y),
+        hi: face.hi - DVec2::new(0.1 * size.x, 0.0),
+    }
 }
 
 /// The faces in a photo whose centre lies in its subject `mask` (source px): a face in the
@@ -107,7 +106,7 @@ fn faces_in_subject(image: &RgbaImage, mask: &GrayImage) -> Result<Vec<Face>, Ta
     let found = faces(image, min_side).map_err(TargetError::Model)?;
     Ok(found
         .into_iter()
-        .filter(|f| sample_mask(mask, 0.5 * (f.lo + f.hi)) >= 0.5)
+        .filter(|f| sample_mask(mask, f.centre()) >= 0.5)
         .collect())
 }
 
@@ -194,8 +193,11 @@ impl Target {
         target.faces = faces
             .iter()
             .map(|f| {
-                let (lo, hi) = feature_zone(f);
-                (target.frame.to_canvas(lo), target.frame.to_canvas(hi))
+                let zone = feature_zone(f);
+                Face {
+                    lo: target.frame.to_canvas(zone.lo),
+                    hi: target.frame.to_canvas(zone.hi),
+                }
             })
             .collect();
         Ok(target)
@@ -327,11 +329,7 @@ impl Target {
             let inside = f
                 .points
                 .iter()
-                .filter(|p| {
-                    self.faces
-                        .iter()
-                        .any(|(lo, hi)| p.cmpge(*lo).all() && p.cmple(*hi).all())
-                })
+                .filter(|&&p| self.faces.iter().any(|zone| zone.contains(p)))
                 .count();
             if 2 * inside >= f.points.len() {
                 f.emphasis = FACE_EMPHASIS;

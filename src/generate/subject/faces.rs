@@ -10,8 +10,9 @@
 //! every 2 px (every px beyond scale 2), each window normalised by its inner 18 × 18 px's
 //! standard deviation (a window flatter than 10 grey levels is no face), the stages' sums of
 //! tree leaves against their thresholds, and the hits grouped as `groupRectangles` groups them
-//! (a face is at least four overlapping hits). On the seven fixture photos each finds what
-//! OpenCV 4.10 finds with it, each box within 3 px (`tests/faces.rs`). They need no runtime
+//! (a face is at least four overlapping hits). On the seven fixture photos and their mirror
+//! images each finds what OpenCV 4.10 finds with it, each box within 8 % of its size
+//! (`tests/faces.rs`). They need no runtime
 //! beyond this file (650 kB of JSON) and take 70–180 ms a photo on two cores, looking for
 //! faces of at least an eighth of the subject.
 
@@ -24,7 +25,7 @@ use serde::Deserialize;
 
 use super::colour::over_white;
 
-/// The cascade, compiled in.
+/// The cascades, compiled in.
 const FRONTAL_FACE: &str = include_str!("../../../models/haar/frontalface_alt2.json");
 const PROFILE_FACE: &str = include_str!("../../../models/haar/profileface.json");
 
@@ -37,11 +38,23 @@ const GROUP_EPS: f64 = 0.2;
 /// A window whose inner standard deviation is at most this (grey levels) is flat: no face.
 const FLAT_DEVIATION: f64 = 10.0;
 
-/// A face found in the image: its box in source pixels.
+/// A face found in the image: its box in source pixels (or, for a target's feature zones,
+/// canvas pixels).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Face {
     pub lo: DVec2,
     pub hi: DVec2,
+}
+
+impl Face {
+    pub fn centre(&self) -> DVec2 {
+        0.5 * (self.lo + self.hi)
+    }
+
+    /// Whether `p` lies in the box (its edges included).
+    pub fn contains(&self, p: DVec2) -> bool {
+        p.cmpge(self.lo).all() && p.cmple(self.hi).all()
+    }
 }
 
 #[derive(Deserialize)]
@@ -422,11 +435,7 @@ pub fn faces(image: &RgbaImage, min_side: f64) -> Result<Vec<Face>, String> {
         .into_iter()
         .chain(mirrored)
     {
-        let c = 0.5 * (p.lo + p.hi);
-        if !found
-            .iter()
-            .any(|f| c.cmpge(f.lo).all() && c.cmple(f.hi).all())
-        {
+        if !found.iter().any(|f| f.contains(p.centre())) {
             found.push(p);
         }
     }
